@@ -1,0 +1,1 @@
+"""Identification: damper test data (formats, readers), Levenberg–Marquardt, RNN model training."""
