@@ -170,3 +170,37 @@ def discrete_tf(Ad: np.ndarray, Bd: np.ndarray, gain: float) -> tuple[np.ndarray
     h0 = float(C @ Bd)
     h1 = float(C @ Ad @ Bd)
     return np.array([h0, h1 + den[1] * h0]), den
+
+
+class LinearPlant:
+    """The paper's simulation plant (Section IV, ERRATA.md): the action is the force command ``u`` (N) into
+    the linear block, δ is added at the same input, the piston motion is ignored.
+
+    Args:
+        ts: sample time (s).
+        action_range: physical range (N) that the normalised action [-1, 1] spans.
+        params: coefficients of G(s) (eq. 1 by default).
+    """
+
+    action_unit = "N"
+    action_name = "force command u"
+
+    def __init__(
+        self,
+        ts: float,
+        action_range: tuple[float, float] = (-5000.0, 5000.0),
+        params: LinearBlockParams | None = None,
+    ) -> None:
+        lo, hi = (float(v) for v in action_range)
+        if not (np.isfinite(lo) and np.isfinite(hi) and hi > lo):
+            raise ValueError(f"action_range must be a finite (low, high) pair with high > low (N), got {action_range!r}")
+        self.action_low, self.action_high = lo, hi
+        self.block = LinearBlock(ts, params)
+        self.linear_params = self.block.params
+
+    def reset(self, rng: np.random.Generator) -> float:
+        self.block.reset(0.0)
+        return 0.0
+
+    def step(self, action: float, delta: float, x: float, v: float) -> float:
+        return self.block.step_scalar(action, delta)

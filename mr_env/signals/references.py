@@ -1,0 +1,424 @@
+"""Signals with analytic first and second derivatives: reference forces and their building blocks.
+
+Every signal has the same small interface (:class:`Signal`):
+
+* ``reset(rng)`` — draw random parameters from a :class:`numpy.random.Generator` (the env passes its own
+  ``np_random``, so the same seed gives the same signal); deterministic signals ignore it;
+* ``evaluate(t)`` — for an array of times ``t`` (s) return ``(y, y', y'')`` as three arrays, in the
+  signal's unit (N for forces) per s and per s².
+
+The env evaluates the whole episode's time grid once per reset, so the step itself only indexes arrays.
+A signal starts at ``start_time``: before it the value is ``offset`` with zero derivatives.
+Disturbances (:mod:`mr_env.signals.disturbances`) reuse these classes: only the value is used there.
+
+Any object with ``reset(rng)`` and ``evaluate(t) -> (y, dy, ddy)`` can be passed to the env.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+
+Triple = tuple[np.ndarray, np.ndarray, np.ndarray]
+
+
+@runtime_checkable
+class SignalLike(Protocol):
+    """What the env needs from a reference or disturbance (duck typing for user classes)."""
+
+    def reset(self, rng: np.random.Generator) -> None: ...
+
+    def evaluate(self, t: np.ndarray) -> Triple: ...
+
+
+def _check_finite(name: str, value: float, positive: bool = False) -> float:
+    value = float(value)
+    if not np.isfinite(value) or (positive and value <= 0):
+        kind = "a positive finite number" if positive else "a finite number"
+        raise ValueError(f"{name} must be {kind}, got {value!r}")
+    return value
+
+
+def _check_range(name: str, bounds: Sequence[float], positive: bool = False) -> tuple[float, float]:
+    if len(bounds) != 2:
+        raise ValueError(f"{name} must be a (low, high) pair, got {bounds!r}")
+    lo = _check_finite(f"{name}[0]", bounds[0], positive)
+    hi = _check_finite(f"{name}[1]", bounds[1], positive)
+    if hi < lo:
+        raise ValueError(f"{name} must satisfy low <= high, got {bounds!r}")
+    return lo, hi
+
+
+class Signal:
+    """Base class: a time signal with analytic derivatives, starting at ``start_time``.
+
+    Subclasses implement :meth:`_shape` on the shifted time ``tau = t - start_time >= 0``.
+
+    Args:
+        offset: value before the start and the additive offset of the shape (signal unit).
+        start_time: when the shape begins (s, >= 0).
+    """
+
+    def __init__(self, offset: float = 0.0, start_time: float = 0.0) -> None:
+        self.offset = _check_finite("offset", offset)
+        self.start_time = _check_finite("start_time", start_time)
+        if self.start_time < 0:
+            raise ValueError(f"start_time must be >= 0 s, got {start_time!r}")
+
+    def reset(self, rng: np.random.Generator) -> None:
+        """Deterministic signals have nothing to draw."""
+
+    def evaluate(self, t: np.ndarray | float) -> Triple:
+        """``(y, y', y'')`` at times ``t`` (s), each an array shaped like ``t``."""
+        t = np.asarray(t, dtype=float)
+        tau = t - self.start_time
+        active = tau >= 0.0
+        y, dy, ddy = self._shape(np.where(active, tau, 0.0))
+        y = np.where(active, self.offset + y, self.offset)
+        return y, np.where(active, dy, 0.0), np.where(active, ddy, 0.0)
+
+    def __call__(self, t: float) -> tuple[float, float, float]:
+        """Scalar convenience: ``(y, y', y'')`` at one time ``t`` (s) as floats."""
+        y, dy, ddy = self.evaluate(np.array([t]))
+        return float(y[0]), float(dy[0]), float(ddy[0])
+
+    def _shape(self, tau: np.ndarray) -> Triple:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def __repr__(self) -> str:
+        fields = ", ".join(f"{k}={v!r}" for k, v in vars(self).items() if not k.startswith("_"))
+        return f"{type(self).__name__}({fields})"
+
+
+class Constant(Signal):
+    """A constant ``offset`` (signal unit)."""
+
+    def _shape(self, tau: np.ndarray) -> Triple:
+        z = np.zeros_like(tau)
+        return z, z, z
+
+
+class Step(Signal):
+    """``offset + amplitude`` from ``start_time`` on (``offset`` before). Derivatives are 0 (the impulse
+    at the jump is not representable and is left out, as the paper's analytic derivatives do).
+
+    Defaults: the project's Table I step, 0 → 1 kN at t = 0 (ERRATA.md).
+    """
+
+    def __init__(self, amplitude: float = 1000.0, offset: float = 0.0, start_time: float = 0.0) -> None:
+        super().__init__(offset, start_time)
+        self.amplitude = _check_finite("amplitude", amplitude)
+
+    def _shape(self, tau: np.ndarray) -> Triple:
+        z = np.zeros_like(tau)
+        return z + self.amplitude, z, z
+
+
+class Sine(Signal):
+    """``offset + amplitude * sin(2π f τ + phase)``, eq. (23). Defaults: 2.5 kN at 8 Hz (Table I)."""
+
+    def __init__(
+        self,
+        amplitude: float = 2500.0,
+        frequency: float = 8.0,
+        offset: float = 0.0,
+        phase: float = 0.0,
+        start_time: float = 0.0,
+    ) -> None:
+        super().__init__(offset, start_time)
+        self.amplitude = _check_finite("amplitude", amplitude)
+        self.frequency = _check_finite("frequency (Hz)", frequency, positive=True)
+        self.phase = _check_finite("phase (rad)", phase)
+
+    def _shape(self, tau: np.ndarray) -> Triple:
+        w = 2.0 * np.pi * self.frequency
+        arg = w * tau + self.phase
+        s, c = np.sin(arg), np.cos(arg)
+        a = self.amplitude
+        return a * s, a * w * c, -a * w * w * s
+
+
+class CompositeSine(Signal):
+    """Eq. (24): ``offset - amplitude * sin(bias - Σ cos(2π f_i τ))``.
+
+    Defaults give the paper's ``1 - 1.5 sin(2 - cos(2π5t) - cos(2π8t) - cos(2π12t))`` kN in newtons.
+    """
+
+    def __init__(
+        self,
+        amplitude: float = 1500.0,
+        frequencies: Sequence[float] = (5.0, 8.0, 12.0),
+        offset: float = 1000.0,
+        bias: float = 2.0,
+        start_time: float = 0.0,
+    ) -> None:
+        super().__init__(offset, start_time)
+        self.amplitude = _check_finite("amplitude", amplitude)
+        self.bias = _check_finite("bias", bias)
+        freqs = tuple(_check_finite("frequencies (Hz)", f, positive=True) for f in frequencies)
+        if not freqs:
+            raise ValueError("frequencies must hold at least one positive frequency (Hz)")
+        self.frequencies = freqs
+
+    def _shape(self, tau: np.ndarray) -> Triple:
+        g = np.full_like(tau, self.bias)
+        dg = np.zeros_like(tau)
+        ddg = np.zeros_like(tau)
+        for f in self.frequencies:
+            w = 2.0 * np.pi * f
+            c, s = np.cos(w * tau), np.sin(w * tau)
+            g -= c
+            dg += w * s
+            ddg += w * w * c
+        a = self.amplitude
+        sg, cg = np.sin(g), np.cos(g)
+        return -a * sg, -a * cg * dg, a * (sg * dg * dg - cg * ddg)
+
+
+class Triangle(Signal):
+    """Symmetric triangle wave ``offset + amplitude * tri(f τ)``, 0 at τ = 0 and rising.
+
+    The slope is ±4·amplitude·f and the second derivative is 0 between corners. Defaults: 1 kN, 2 Hz,
+    zero mean (the project's Table I triangle, ERRATA.md).
+    """
+
+    def __init__(
+        self, amplitude: float = 1000.0, frequency: float = 2.0, offset: float = 0.0, start_time: float = 0.0
+    ) -> None:
+        super().__init__(offset, start_time)
+        self.amplitude = _check_finite("amplitude", amplitude)
+        self.frequency = _check_finite("frequency (Hz)", frequency, positive=True)
+
+    def _shape(self, tau: np.ndarray) -> Triple:
+        p = np.mod(self.frequency * tau + 0.25, 1.0) - 0.5
+        y = self.amplitude * (1.0 - 4.0 * np.abs(p))
+        dy = -4.0 * self.amplitude * self.frequency * np.sign(p)
+        return y, dy, np.zeros_like(tau)
+
+
+class Multisine(Signal):
+    """``offset + Σ a_i sin(2π f_i τ + φ_i)`` with given components (signal unit, Hz, rad)."""
+
+    def __init__(
+        self,
+        amplitudes: Sequence[float] = (1000.0,),
+        frequencies: Sequence[float] = (1.0,),
+        phases: Sequence[float] | None = None,
+        offset: float = 0.0,
+        start_time: float = 0.0,
+    ) -> None:
+        super().__init__(offset, start_time)
+        self._set_components(amplitudes, frequencies, phases)
+
+    def _set_components(
+        self, amplitudes: Sequence[float], frequencies: Sequence[float], phases: Sequence[float] | None
+    ) -> None:
+        a = np.asarray(amplitudes, dtype=float).ravel()
+        f = np.asarray(frequencies, dtype=float).ravel()
+        p = np.zeros_like(a) if phases is None else np.asarray(phases, dtype=float).ravel()
+        if not (a.shape == f.shape == p.shape) or a.size == 0:
+            raise ValueError(
+                "amplitudes, frequencies and phases must be non-empty and of equal length, got "
+                f"{a.size}, {f.size}, {p.size}"
+            )
+        if not (np.all(np.isfinite(a)) and np.all(np.isfinite(p)) and np.all(np.isfinite(f)) and np.all(f > 0)):
+            raise ValueError("multisine amplitudes/phases must be finite and frequencies positive (Hz)")
+        self.amplitudes, self.frequencies, self.phases = a, f, p
+
+    def _shape(self, tau: np.ndarray) -> Triple:
+        w = 2.0 * np.pi * self.frequencies
+        arg = np.multiply.outer(tau, w) + self.phases
+        s, c = np.sin(arg), np.cos(arg)
+        return s @ self.amplitudes, c @ (self.amplitudes * w), -(s @ (self.amplitudes * w * w))
+
+
+class RandomMultisine(Multisine):
+    """A random multisine redrawn at every ``reset(rng)`` (for training and randomized disturbances).
+
+    ``n_components`` sines with log-uniform frequencies in ``frequency_range`` (Hz), uniform phases and
+    Dirichlet-split amplitudes whose sum is uniform in ``amplitude_range``, so ``|y - offset|`` never
+    exceeds ``amplitude_range[1]``. The offset is uniform in ``offset_range``.
+    """
+
+    def __init__(
+        self,
+        n_components: int = 3,
+        frequency_range: Sequence[float] = (0.5, 10.0),
+        amplitude_range: Sequence[float] = (200.0, 2000.0),
+        offset_range: Sequence[float] = (0.0, 0.0),
+        start_time: float = 0.0,
+    ) -> None:
+        if int(n_components) != n_components or n_components < 1:
+            raise ValueError(f"n_components must be a positive integer, got {n_components!r}")
+        self.n_components = int(n_components)
+        self.frequency_range = _check_range("frequency_range (Hz)", frequency_range, positive=True)
+        self.amplitude_range = _check_range("amplitude_range", amplitude_range)
+        if self.amplitude_range[0] < 0:
+            raise ValueError(f"amplitude_range must be non-negative, got {amplitude_range!r}")
+        self.offset_range = _check_range("offset_range", offset_range)
+        super().__init__(offset=self.offset_range[0], start_time=start_time)
+        self.reset(np.random.default_rng(0))
+
+    def reset(self, rng: np.random.Generator) -> None:
+        lo, hi = np.log(self.frequency_range)
+        f = np.exp(rng.uniform(lo, hi, self.n_components))
+        a = rng.dirichlet(np.ones(self.n_components)) * rng.uniform(*self.amplitude_range)
+        self._set_components(a, f, rng.uniform(0.0, 2.0 * np.pi, self.n_components))
+        self.offset = float(rng.uniform(*self.offset_range))
+
+
+class RandomSteps(Signal):
+    """Random piecewise-constant levels joined by steps or ramps, redrawn at every ``reset(rng)``.
+
+    Levels are uniform in ``level_range``; each level holds for a time uniform in ``hold_range`` (s); the
+    transition into it is a ramp (duration uniform in ``ramp_range``, s) with probability
+    ``ramp_probability``, else a step. y' is the ramp slope (0 on holds and steps), y'' = 0.
+    Breakpoints are drawn up to ``horizon`` s and the last level holds after it.
+    """
+
+    def __init__(
+        self,
+        level_range: Sequence[float] = (-2000.0, 2000.0),
+        hold_range: Sequence[float] = (0.05, 0.3),
+        ramp_range: Sequence[float] = (0.02, 0.2),
+        ramp_probability: float = 0.5,
+        horizon: float = 10.0,
+        start_time: float = 0.0,
+    ) -> None:
+        super().__init__(0.0, start_time)
+        self.level_range = _check_range("level_range", level_range)
+        self.hold_range = _check_range("hold_range (s)", hold_range, positive=True)
+        self.ramp_range = _check_range("ramp_range (s)", ramp_range, positive=True)
+        self.ramp_probability = _check_finite("ramp_probability", ramp_probability)
+        if not 0.0 <= self.ramp_probability <= 1.0:
+            raise ValueError(f"ramp_probability must lie in [0, 1], got {ramp_probability!r}")
+        self.horizon = _check_finite("horizon (s)", horizon, positive=True)
+        self.reset(np.random.default_rng(0))
+
+    def reset(self, rng: np.random.Generator) -> None:
+        starts, y0, slopes, durations = [0.0], [float(rng.uniform(*self.level_range))], [0.0], [0.0]
+        t = float(rng.uniform(*self.hold_range))
+        while t < self.horizon:
+            target = float(rng.uniform(*self.level_range))
+            prev_end = y0[-1] + slopes[-1] * durations[-1]
+            if rng.random() < self.ramp_probability:
+                d = float(rng.uniform(*self.ramp_range))
+                starts.append(t)
+                y0.append(prev_end)
+                slopes.append((target - prev_end) / d)
+                durations.append(d)
+                t += d
+            else:
+                starts.append(t)
+                y0.append(target)
+                slopes.append(0.0)
+                durations.append(0.0)
+            t += float(rng.uniform(*self.hold_range))
+        self._starts = np.array(starts)
+        self._y0 = np.array(y0)
+        self._slopes = np.array(slopes)
+        self._durations = np.array(durations)
+
+    def _shape(self, tau: np.ndarray) -> Triple:
+        i = np.searchsorted(self._starts, tau, side="right") - 1
+        dt = tau - self._starts[i]
+        ramping = dt < self._durations[i]
+        y = self._y0[i] + self._slopes[i] * np.minimum(dt, self._durations[i])
+        dy = np.where(ramping, self._slopes[i], 0.0)
+        return y, dy, np.zeros_like(tau)
+
+
+class CallableSignal(Signal):
+    """Wrap a user function ``fn(t) -> value`` (t in s). Derivatives are taken as 0 unless ``derivative``
+    functions are given. ``fn`` may be vectorised (it is tried on the whole array first)."""
+
+    def __init__(
+        self,
+        fn: Callable[[Any], Any],
+        derivative: Callable[[Any], Any] | None = None,
+        second_derivative: Callable[[Any], Any] | None = None,
+    ) -> None:
+        super().__init__(0.0, 0.0)
+        for name, f in (("fn", fn), ("derivative", derivative), ("second_derivative", second_derivative)):
+            if f is not None and not callable(f):
+                raise TypeError(f"{name} must be callable as f(t) with t in seconds, got {type(f).__name__}")
+        self.fn, self.derivative, self.second_derivative = fn, derivative, second_derivative
+
+    @staticmethod
+    def _apply(f: Callable[[Any], Any] | None, tau: np.ndarray) -> np.ndarray:
+        if f is None:
+            return np.zeros_like(tau)
+        try:
+            out = np.asarray(f(tau), dtype=float)
+            if out.shape != tau.shape:
+                raise ValueError
+        except Exception:  # not vectorised: fall back to one call per time
+            out = np.array([float(f(float(x))) for x in tau.ravel()]).reshape(tau.shape)
+        if not np.all(np.isfinite(out)):
+            raise ValueError("user signal function returned NaN or inf; it must return finite values")
+        return out
+
+    def _shape(self, tau: np.ndarray) -> Triple:
+        return self._apply(self.fn, tau), self._apply(self.derivative, tau), self._apply(self.second_derivative, tau)
+
+
+class SignalRegistry:
+    """Name → factory map, so users can register their own signals next to the built-ins."""
+
+    def __init__(self, kind: str, entries: dict[str, Callable[..., SignalLike]]) -> None:
+        self.kind = kind
+        self._entries = dict(entries)
+
+    def register(self, name: str, factory: Callable[..., SignalLike]) -> None:
+        """Register ``factory(**kwargs) -> signal`` under ``name``."""
+        if not callable(factory):
+            raise TypeError(f"{self.kind} factory for {name!r} must be callable")
+        self._entries[name] = factory
+
+    def names(self) -> list[str]:
+        return sorted(self._entries)
+
+    def make(self, spec: str | SignalLike | Callable[[Any], Any], **kwargs: Any) -> SignalLike:
+        """A signal from a registered name (with ``kwargs``), an instance, or a plain function of t."""
+        if isinstance(spec, str):
+            if spec not in self._entries:
+                raise ValueError(f"unknown {self.kind} {spec!r}; accepted names: {', '.join(self.names())}")
+            return self._entries[spec](**kwargs)
+        if kwargs:
+            raise ValueError(f"{self.kind} kwargs are only accepted with a {self.kind} name, not an instance")
+        if isinstance(spec, SignalLike):
+            return spec
+        if callable(spec):
+            return CallableSignal(spec)
+        raise TypeError(
+            f"{self.kind} must be one of {self.names()}, an object with reset(rng) and evaluate(t), "
+            f"or a function of t; got {type(spec).__name__}"
+        )
+
+
+#: Built-in reference generators (N). Names are accepted by the env's ``reference=`` argument.
+REFERENCES = SignalRegistry(
+    "reference",
+    {
+        "step": Step,
+        "sine": Sine,
+        "composite": CompositeSine,
+        "triangle": Triangle,
+        "constant": Constant,
+        "multisine": Multisine,
+        "random_multisine": RandomMultisine,
+        "random_steps": RandomSteps,
+    },
+)
+
+
+def make_reference(spec: str | SignalLike | Callable[[Any], Any], **kwargs: Any) -> SignalLike:
+    """A reference from a name in :data:`REFERENCES` (with kwargs), an instance, or a function of t."""
+    return REFERENCES.make(spec, **kwargs)
+
+
+def register_reference(name: str, factory: Callable[..., SignalLike]) -> None:
+    """Make ``name`` usable as ``reference=name`` in the env."""
+    REFERENCES.register(name, factory)
