@@ -181,8 +181,16 @@ class MRDamperForceTrackingEnv(gym.Env):
         self.t_grid = np.arange(self.n_steps + 1) * self.ts
         s = self.obs_scales
         self._inv = np.array(
-            [1 / s.force, 1 / s.force_rate, 1 / s.force_acc, 1 / s.force, 1 / s.force,
-             1 / s.displacement, 1 / s.velocity, 1.0]
+            [
+                1 / s.force,
+                1 / s.force_rate,
+                1 / s.force_acc,
+                1 / s.force,
+                1 / s.force,
+                1 / s.displacement,
+                1 / s.velocity,
+                1.0,
+            ]
         )
         self._k = -1  # step() before reset() is an error
 
@@ -223,8 +231,12 @@ class MRDamperForceTrackingEnv(gym.Env):
         # The whole episode's signals at once: step() then only indexes arrays.
         ref, dref, ddref = (np.asarray(a, dtype=float) for a in self.reference.evaluate(self.t_grid))
         delta = np.asarray(self.disturbance.evaluate(self.t_grid)[0], dtype=float)
-        for name, arr in (("reference", ref), ("reference rate", dref), ("reference acceleration", ddref),
-                          ("disturbance", delta)):
+        for name, arr in (
+            ("reference", ref),
+            ("reference rate", dref),
+            ("reference acceleration", ddref),
+            ("disturbance", delta),
+        ):
             if arr.shape != self.t_grid.shape or not np.all(np.isfinite(arr)):
                 raise ValueError(f"{name} signal must give finite values shaped like t {self.t_grid.shape}")
         self._ref, self._dref, self._ddref, self._delta = ref, dref, ddref, delta
@@ -271,8 +283,16 @@ class MRDamperForceTrackingEnv(gym.Env):
         k = self._k
         fm = self._force_measured
         obs = np.array(
-            [self._ref[k], self._dref[k], self._ddref[k], fm, self._ref[k] - fm, self._x[k], self._v[k],
-             self._prev_action]
+            [
+                self._ref[k],
+                self._dref[k],
+                self._ddref[k],
+                fm,
+                self._ref[k] - fm,
+                self._x[k],
+                self._v[k],
+                self._prev_action,
+            ]
         )
         obs *= self._inv
         np.clip(obs, -OBS_BOUND, OBS_BOUND, out=obs)

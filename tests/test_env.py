@@ -81,7 +81,7 @@ def test_reward_is_normalised_squared_error():
     env = make(reference="constant", reference_kwargs={"offset": 600.0}, disturbance="none", duration=0.01)
     env.reset(seed=0)
     _, r, _, _, info = env.step(np.zeros(1, np.float32))
-    assert r == pytest.approx(-((info["reference"] - info["force"]) / 3000.0) ** 2)
+    assert r == pytest.approx(-(((info["reference"] - info["force"]) / 3000.0) ** 2))
     assert r == pytest.approx(-0.04)
 
 
@@ -161,6 +161,9 @@ def test_async_vector_env_runs_in_subprocesses():
 
 
 def test_importing_mr_env_does_not_import_torch():
-    code = "import sys, mr_env, mr_env.env, gymnasium as g; g.make('MRDamperForceTracking-v0'); print('torch' in sys.modules)"
+    code = (
+        "import sys, mr_env, mr_env.env, gymnasium as g; g.make('MRDamperForceTracking-v0'); "
+        "print('torch' in sys.modules)"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"

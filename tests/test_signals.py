@@ -34,7 +34,9 @@ def _fd_check(sig, t=T, rtol=2e-3):
         assert np.max(np.abs(fdd - ddy)[smooth2]) <= rtol * scale2
 
 
-@pytest.mark.parametrize("name", ["sine", "composite", "triangle", "step", "multisine", "random_multisine", "random_steps"])
+@pytest.mark.parametrize(
+    "name", ["sine", "composite", "triangle", "step", "multisine", "random_multisine", "random_steps"]
+)
 def test_reference_derivatives_match_finite_differences(name):
     ref = make_reference(name)
     ref.reset(np.random.default_rng(3))

@@ -193,7 +193,9 @@ class LinearPlant:
     ) -> None:
         lo, hi = (float(v) for v in action_range)
         if not (np.isfinite(lo) and np.isfinite(hi) and hi > lo):
-            raise ValueError(f"action_range must be a finite (low, high) pair with high > low (N), got {action_range!r}")
+            raise ValueError(
+                f"action_range must be a finite (low, high) pair with high > low (N), got {action_range!r}"
+            )
         self.action_low, self.action_high = lo, hi
         self.block = LinearBlock(ts, params)
         self.linear_params = self.block.params

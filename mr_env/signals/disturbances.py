@@ -24,9 +24,9 @@ from mr_env.signals.references import (
     Constant,
     RandomMultisine,
     RandomSteps,
-    Sine,
     SignalLike,
     SignalRegistry,
+    Sine,
 )
 
 #: Amplitude of the paper's δ(t), eq. (22): 1 kN / (4π) (N).
