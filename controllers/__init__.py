@@ -1,0 +1,31 @@
+"""Classical controllers for the MR damper env, as SB3-style policies (``predict(obs, state, episode_start)``).
+
+* :class:`EsoSmcPolicy` — the paper's ESO-based sliding-mode controller (ERRATA.md conventions);
+* :class:`PidPolicy` — a discrete PID baseline;
+* building blocks: :class:`ExtendedStateObserver`, :class:`SlidingModeLaw`, :class:`TrackingDifferentiator`.
+
+``mrdamper table1`` (:mod:`controllers.table1`) reproduces the paper's Table I with them.
+"""
+
+from controllers.base import EnvInterface, ObservationPolicy, env_interface
+from controllers.differentiator import TrackingDifferentiator
+from controllers.eso import PAPER_GAINS, ExtendedStateObserver, current_estimator_gain
+from controllers.eso_smc import EsoSmcPolicy
+from controllers.pid import PidGains, PidPolicy, pole_placement_gains
+from controllers.smc import SlidingModeGains, SlidingModeLaw
+
+__all__ = [
+    "PAPER_GAINS",
+    "EnvInterface",
+    "EsoSmcPolicy",
+    "ExtendedStateObserver",
+    "ObservationPolicy",
+    "PidGains",
+    "PidPolicy",
+    "SlidingModeGains",
+    "SlidingModeLaw",
+    "TrackingDifferentiator",
+    "current_estimator_gain",
+    "env_interface",
+    "pole_placement_gains",
+]

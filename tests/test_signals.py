@@ -50,7 +50,8 @@ def test_paper_signal_values():
     assert y[0] == pytest.approx(1000 - 1500 * np.sin(-1.0))
     y, dy, _ = make_reference("triangle").evaluate(np.array([0.0, 0.125, 0.25, 0.375]))
     np.testing.assert_allclose(y, [0.0, 1000.0, 0.0, -1000.0], atol=1e-9)
-    assert dy[0] == pytest.approx(8000.0)
+    # at corners the slope is the coming interval's (right derivative)
+    np.testing.assert_allclose(dy, [8000.0, -8000.0, -8000.0, 8000.0])
     y, _, _ = make_reference("step", start_time=0.1).evaluate(np.array([0.05, 0.1]))
     np.testing.assert_allclose(y, [0.0, 1000.0])
 

@@ -192,9 +192,12 @@ class Triangle(Signal):
         self.frequency = _check_finite("frequency (Hz)", frequency, positive=True)
 
     def _shape(self, tau: np.ndarray) -> Triple:
-        p = np.mod(self.frequency * tau + 0.25, 1.0) - 0.5
-        y = self.amplitude * (1.0 - 4.0 * np.abs(p))
-        dy = -4.0 * self.amplitude * self.frequency * np.sign(p)
+        phase = self.frequency * tau + 0.25
+        y = self.amplitude * (1.0 - 4.0 * np.abs(np.mod(phase, 1.0) - 0.5))
+        # At a corner the slope is that of the coming sample interval (right derivative, as a zero-order
+        # hold sees it); the tiny phase shift puts exact corners on that side despite rounding.
+        rising = np.mod(phase + 1e-9, 1.0) < 0.5
+        dy = np.where(rising, 4.0, -4.0) * (self.amplitude * self.frequency)
         return y, dy, np.zeros_like(tau)
 
 
