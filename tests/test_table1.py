@@ -110,4 +110,6 @@ def test_full_table1_bandwidth_eso_smc_at_or_below_the_paper(tmp_path: Path) -> 
         # The triangle's corner transient is sampling-limited (see the report); every other max is met.
         assert ok["max_error"] or signal == "triangle", signal
     assert res["sine"]["eso-bandwidth"]["window"]["rmse"] < 1.0
+    # the triangle's corner maximum: 0.66 N measured against the paper's 0.402 N; guard against regressions
+    assert res["triangle"]["eso-bandwidth"]["window"]["max_error"] < 1.0
     assert res["composite"]["eso-bandwidth"]["window"]["rmse"] < 1.0
