@@ -35,6 +35,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seed", type=int, default=0, help="seed of the regenerated data set (default 0)")
     p.add_argument("--forward", default="forward", help="forward model file or shipped name ('none': skip)")
     p.add_argument("--inverse", default="inverse", help="inverse model file or shipped name ('none': skip)")
+    p.add_argument(
+        "--ts", type=float, default=None, help="resample --data to this sample time (s), e.g. 0.001 for UTFSM"
+    )
     p.add_argument("--json", default="results/identification.json", help="where to write the JSON")
     args = p.parse_args(argv)
 
@@ -45,7 +48,7 @@ def main(argv: list[str] | None = None) -> int:
         tests = list(generate_dataset(seed=args.seed))
         desc = f"generate_dataset(seed={args.seed}) in memory ({len(tests)} tests)"
     else:
-        tests, desc = load_tests(args.data)
+        tests, desc = load_tests(args.data, ts=args.ts)
     forward = None if args.forward == "none" else load_model(args.forward, ts=tests[0].ts)
     inverse = None if args.inverse == "none" else load_model(args.inverse, ts=tests[0].ts)
     _, val = data.split_train_validation(tests, fraction=0.7)

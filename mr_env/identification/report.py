@@ -129,8 +129,10 @@ def markdown_table(metrics: dict[str, Any]) -> str:
         if others:
             lines += ["", f"Time-varying-current tests ({m['unit']}): "
                       + ", ".join(f"{r['test']} {r['rmse']:.3g} / {r['max_error']:.3g}" for r in others)]  # fmt: skip
+        rel = m["overall"].get("relative_rmse")
+        rel_text = f", RMSE / RMS of the target {rel:.3g}" if rel is not None else ""
         lines.append(f"\nOverall: RMSE {m['overall']['rmse']:.4g}, max abs error {m['overall']['max_error']:.4g} "
-                     f"{m['unit']} over {m['overall']['n_tests']} tests.")  # fmt: skip
+                     f"{m['unit']} over {m['overall']['n_tests']} tests{rel_text}.")  # fmt: skip
     return "\n".join(lines) + "\n"
 
 

@@ -452,6 +452,7 @@ def evaluate(
             "rmse": rmse(err[m]),
             "max_error": max_abs_error(err[m]),
             "target_range": float(np.ptp(target[m])),
+            "target_rms": rmse(target[m]),
         })  # fmt: skip
     return rows
 
@@ -474,6 +475,12 @@ def summarize(rows: Sequence[dict[str, Any]], unit: str) -> dict[str, Any]:
         "overall": {
             "rmse": float(np.sqrt(np.mean([r["rmse"] ** 2 for r in rows]))) if rows else None,
             "max_error": max((r["max_error"] for r in rows), default=None),
+            # pooled RMSE over pooled RMS of the target (the rig-vs-measured benchmark's second figure)
+            "relative_rmse": float(
+                np.sqrt(np.sum([r["rmse"] ** 2 for r in rows]) / np.sum([r["target_rms"] ** 2 for r in rows]))
+            )
+            if rows and any(r["target_rms"] > 0 for r in rows)
+            else None,
             "n_tests": len(rows),
         },
         "by_velocity": by_v,
