@@ -18,7 +18,11 @@ ENV_ID = "MRDamperForceTracking-v0"
 def register_envs() -> None:
     """Register the env ids with Gymnasium (idempotent)."""
     if ENV_ID not in gym.registry:
-        gym.register(id=ENV_ID, entry_point="mr_env.env:MRDamperForceTrackingEnv")
+        gym.register(
+            id=ENV_ID,
+            entry_point="mr_env.env:MRDamperForceTrackingEnv",
+            vector_entry_point="mr_env.vector_env:MRDamperForceTrackingVectorEnv",
+        )
 
 
 register_envs()

@@ -11,8 +11,10 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from mr_env.plants import Plant, make_plant
-from mr_env.signals import SignalLike, make_disturbance, make_reference
+from mr_env.episode import EpisodeSignals
+from mr_env.plants import Plant, PlantVariation, make_plant, make_variation
+from mr_env.plants.base import check_current_max
+from mr_env.signals import SignalLike, make_disturbance, make_excitation, make_reference
 
 #: Observations are clipped to ±OBS_BOUND (in normalised units) so they always lie in the space.
 OBS_BOUND = 10.0
@@ -47,23 +49,132 @@ class ObservationScales:
                 raise ValueError(f"ObservationScales.{name} must be a positive finite number, got {value!r}")
 
 
+class EnvConfig:
+    """The validated arguments of ``MRDamperForceTracking-v0``, shared by the single and the vector env.
+
+    See :class:`MRDamperForceTrackingEnv` for the arguments.
+    """
+
+    def __init__(
+        self,
+        plant: str | Plant = "hammerstein",
+        reference: str | SignalLike | Any = "sine",
+        disturbance: str | SignalLike | Any | None = "paper",
+        excitation: str | Any | None = None,
+        ts: float = 1e-4,
+        duration: float = 1.5,
+        reference_kwargs: dict[str, Any] | None = None,
+        disturbance_kwargs: dict[str, Any] | None = None,
+        excitation_kwargs: dict[str, Any] | None = None,
+        plant_kwargs: dict[str, Any] | None = None,
+        current_max: float | None = None,
+        plant_variation: str | PlantVariation | dict[str, Any] | None = None,
+        feasible_reference: bool = True,
+        obs_scales: ObservationScales | dict[str, float] | None = None,
+        force_noise_std: float = 0.0,
+        action_rate_weight: float = 0.0,
+    ) -> None:
+        self.ts = _positive("ts (sample time, s)", ts)
+        self.duration = _positive("duration (s)", duration)
+        self.n_steps = int(round(self.duration / self.ts))
+        if self.n_steps < 1:
+            raise ValueError(f"duration ({duration} s) must be at least one sample time ts ({ts} s)")
+        if force_noise_std < 0 or not math.isfinite(force_noise_std):
+            raise ValueError(f"force_noise_std must be a finite number >= 0 N, got {force_noise_std!r}")
+        self.force_noise_std = float(force_noise_std)
+        if action_rate_weight < 0 or not math.isfinite(action_rate_weight):
+            raise ValueError(f"action_rate_weight must be a finite number >= 0, got {action_rate_weight!r}")
+        self.action_rate_weight = float(action_rate_weight)
+        if isinstance(obs_scales, dict):
+            obs_scales = ObservationScales(**obs_scales)
+        self.obs_scales = obs_scales or ObservationScales()
+        self.plant_spec = plant
+        self.plant_kwargs = dict(plant_kwargs or {})
+        if current_max is not None:
+            if plant == "linear" or (not isinstance(plant, str)):
+                raise ValueError(
+                    "current_max applies to the current-driven plants ('hammerstein', 'rig'); "
+                    f"for plant={plant!r} set its action range through plant_kwargs"
+                )
+            self.plant_kwargs["current_max"] = check_current_max(current_max)
+        self.variation = make_variation(plant_variation)
+        self.feasible_reference = bool(feasible_reference)
+        self.reference = make_reference(reference, **(reference_kwargs or {}))
+        self.disturbance = make_disturbance(disturbance, **(disturbance_kwargs or {}))
+        if excitation is None:  # the plant's default: the paper's 0.131 m/s test; none for the linear block
+            excitation = "none" if plant == "linear" else "sine"
+        self.excitation = make_excitation(excitation, **(excitation_kwargs or {}))
+        self.t_grid = np.arange(self.n_steps + 1) * self.ts
+        s = self.obs_scales
+        self.inv_scales = np.array(
+            [
+                1 / s.force,
+                1 / s.force_rate,
+                1 / s.force_acc,
+                1 / s.force,
+                1 / s.force,
+                1 / s.displacement,
+                1 / s.velocity,
+                1.0,
+            ]
+        )
+
+    def make_plant(self, n: int) -> Plant:
+        """The plant for a batch of ``n``, checked against the variation setting."""
+        plant = make_plant(self.plant_spec, self.ts, n, **self.plant_kwargs)
+        if not self.variation.is_identity and not getattr(plant, "supports_variation", False):
+            raise ValueError(
+                "plant_variation needs a plant that supports it ('hammerstein', 'rig'); "
+                f"{type(plant).__name__} does not"
+            )
+        return plant
+
+    def make_episodes(self, plant: Plant, n: int) -> EpisodeSignals:
+        """The per-episode signal arrays for ``n`` rows."""
+        return EpisodeSignals(
+            self.t_grid,
+            self.reference,
+            self.disturbance,
+            self.excitation,
+            self.variation,
+            plant,
+            getattr(plant, "current_max", None),
+            self.force_noise_std,
+            self.feasible_reference,
+            n,
+        )
+
+
 class MRDamperForceTrackingEnv(gym.Env):
     r"""
     ## Description
 
-    Track a reference damping force F*(t) with a magnetorheological (MR) damper, after Ma, Yu, Guo, Lin,
-    "Extended State Observer-Based Force Tracking Control for Magnetorheological Dampers". The damper is a
-    Hammerstein model (a hysteresis block followed by the linear block
-    G(s) = 579800 / (s² + 671.5 s + 579900), eq. 1) with a lumped disturbance δ(t) added at the linear
-    block's input (eq. 3). The plant is a pluggable component:
+    Track a reference damping force F*(t) with a magnetorheological (MR) damper (a Lord RD-8041-1), after
+    Ma, Yu, Guo, Lin, "Extended State Observer-Based Force Tracking Control for Magnetorheological
+    Dampers". The damper is a Hammerstein model: a recurrent neural network for the hysteretic nonlinearity
+    followed by the linear block G(s) = 579800 / (s² + 671.5 s + 579900) (eq. 1), with a lumped
+    disturbance δ(t) added at the linear block's input (eq. 3). The piston is moved by an exogenous
+    excitation (the test machine, or the road); the controller only chooses the coil current. The plant is
+    a pluggable component:
 
+    * ``plant="hammerstein"`` (default) — the identified model shipped with the package (forward RNN
+      3-10-1 identified on the virtual rig, then G(s)); the action is the coil current.
+    * ``plant="rig"`` — the virtual test rig itself (modified Bouc–Wen, RIG.md) as the plant: true model
+      mismatch for every model-based controller; the action is the coil current.
     * ``plant="linear"`` — the paper's simulation study (Section IV): the action is the force command
-      ``u`` (N) into the linear block, the piston motion plays no role (x = ẋ = 0).
+      ``u`` (N) into the linear block, the piston motion plays no role.
 
-    Time is discrete with sample time ``ts``; the action is held over each sample (zero-order hold) and
-    the plant is integrated exactly over it. The reference and the disturbance are components too: pass a
-    registered name (with ``reference_kwargs``/``disturbance_kwargs``), your own object with
-    ``reset(rng)`` and ``evaluate(t) -> (y, y', y'')``, or a plain function of t.
+    Time is discrete with sample time ``ts``; the action is held over each sample (zero-order hold). The
+    reference, the disturbance and the excitation are components: pass a registered name (with
+    ``*_kwargs``), your own object with ``reset(rng)`` and ``evaluate(t)``, or a plain function of t.
+
+    **Feasible references.** A semi-active damper cannot produce every force: at each instant the
+    reachable force lies between the plant's response at 0 A and at I_max for the present piston motion.
+    For the current-driven plants the env computes that band from the plant itself (with the episode's δ,
+    motion and plant variation) and projects the reference onto it (``feasible_reference=True``); the
+    observation, the reward and the metrics use the feasible reference, ``info`` reports both and the
+    fraction of time they differ (:mod:`mr_env.episode`). ``reference="reachable"`` is the plant's own
+    response to a hidden random current: feasible by construction.
 
     ## Action Space
 
@@ -71,9 +182,10 @@ class MRDamperForceTrackingEnv(gym.Env):
     ``[action_low, action_high]`` (``env.unwrapped.action_to_physical``). Values outside [-1, 1] are
     clipped; NaN/inf or a wrong shape raise ``ValueError``.
 
-    | Num | Action                         | Physical range (plant="linear")  |
-    |-----|--------------------------------|----------------------------------|
-    | 0   | force command u into G(s)      | -5000 N ... 5000 N (settable)    |
+    | Num | Action                         | Physical range                                         |
+    |-----|--------------------------------|--------------------------------------------------------|
+    | 0   | coil current i                 | 0 ... I_max A (``current_max``, 1 A default, ≤ 2 A)    |
+    |     | (plant="linear": force command u into G(s)) | -5000 N ... 5000 N (settable)             |
 
     ## Observation Space
 
@@ -82,7 +194,7 @@ class MRDamperForceTrackingEnv(gym.Env):
 
     | Num | Observation                           | Scale (default)       |
     |-----|---------------------------------------|-----------------------|
-    | 0   | reference force F*                    | force = 3000 N        |
+    | 0   | reference force F* (feasible)         | force = 3000 N        |
     | 1   | reference rate F*'                    | force_rate = 2e5 N/s  |
     | 2   | reference acceleration F*''           | force_acc = 2e7 N/s²  |
     | 3   | measured force F                      | force = 3000 N        |
@@ -95,18 +207,19 @@ class MRDamperForceTrackingEnv(gym.Env):
 
     ## Rewards
 
-    The same tracking penalty for every controller, on the true (noise-free) force:
+    The same tracking penalty for every controller, on the true (noise-free) force and the feasible
+    reference:
 
     $$ r_k = -\left(\frac{F^*(t_{k+1}) - F(t_{k+1})}{\text{force scale}}\right)^2
              - w_{\Delta a} (a_k - a_{k-1})^2 $$
 
-    with ``action_rate_weight`` w_Δa = 0 by default. The minimum per step is about -100 at the
-    observation bound; the maximum is 0.
+    with ``action_rate_weight`` w_Δa = 0 by default. The maximum is 0.
 
     ## Starting State
 
-    The plant at rest (F = 0, dF/dt = 0) at t = 0; random references and disturbances are redrawn from
-    the env's ``np_random`` at every ``reset`` (same seed, same trajectory).
+    The plant at rest (its recurrent state zero, F = 0, dF/dt = 0) at t = 0; the piston at the
+    excitation's start. Random references, disturbances, excitations, plant variations and load-cell noise
+    are redrawn from the env's ``np_random`` at every ``reset`` (same seed, same trajectory).
 
     ## Episode End
 
@@ -117,81 +230,74 @@ class MRDamperForceTrackingEnv(gym.Env):
     ```python
     import gymnasium as gym
     import mr_env  # registers the env
-    env = gym.make("MRDamperForceTracking-v0", plant="linear", reference="sine", disturbance="paper")
+    env = gym.make("MRDamperForceTracking-v0", reference="reachable", excitation="road")
+    venv = gym.make_vec("MRDamperForceTracking-v0", num_envs=64)  # NumPy-batched, see mr_env.vector_env
     ```
 
-    * ``plant``: ``"linear"`` or a :class:`~mr_env.plants.base.Plant` instance; ``plant_kwargs`` are
-      passed to a named plant (e.g. ``action_range=(-5000, 5000)`` N for ``"linear"``).
-    * ``reference``: ``"step" | "sine" | "composite" | "triangle" | "constant" | "multisine" |
-      "random_multisine" | "random_steps"``, an instance or a function of t; ``reference_kwargs``.
-    * ``disturbance``: ``"none" | "paper" | "random_multisine" | "random_steps"``, an instance, a
-      function of t, or None; ``disturbance_kwargs``.
-    * ``ts``: sample time in s (default 1e-4); ``duration``: episode length in s (default 1.5).
+    * ``plant``: ``"hammerstein" | "rig" | "linear"`` or a :class:`~mr_env.plants.base.Plant` instance;
+      ``plant_kwargs`` go to a named plant (e.g. ``model="path/forward.json"`` for ``"hammerstein"``,
+      ``action_range=(-5000, 5000)`` N for ``"linear"``).
+    * ``current_max``: I_max in A, in (0, 2] (default 1 A, the continuous rating; 2 A is the intermittent one).
+    * ``reference``: ``"sine" | "step" | "composite" | "triangle" | "constant" | "multisine" |
+      "random_multisine" | "random_steps" | "reachable"``, an instance or a function of t; ``reference_kwargs``.
+    * ``disturbance``: ``"none" | "paper" | "random_multisine" | "random_steps"``, an instance, a function
+      of t, or None; ``disturbance_kwargs``.
+    * ``excitation``: ``"sine"`` (the paper's tests: ``v_max`` 0.052 / 0.131 / 0.262 / 0.524 m/s,
+      default 0.131) ``| "road" | "none"``, an instance or a function ``t -> (x, ẋ)``; ``excitation_kwargs``.
+      Default None: ``"sine"``, or ``"none"`` for ``plant="linear"``.
+      A displacement beyond the ±37 mm stroke raises ``ValueError``.
+    * ``plant_variation``: ``"none" | "temperature" | "degradation" | "random"``, a
+      :class:`~mr_env.plants.variation.PlantVariation` or a dict (yield and viscosity scales, drawn per
+      episode).
+    * ``feasible_reference``: project the reference onto the reachable band (default True).
+    * ``ts``: sample time in s (default 1e-4; a model file identified at another ts is refused);
+      ``duration``: episode length in s (default 1.5).
     * ``obs_scales``: an :class:`ObservationScales` or a dict of its fields.
     * ``force_noise_std``: load-cell noise on the measured force (N, default 0).
     * ``action_rate_weight``: weight of the action-rate penalty (default 0).
+    * ``render_mode``: ``"rgb_array"`` — a live plot of reference, force and current over the last
+      ``render_window`` s (default 0.2), for :class:`gymnasium.wrappers.RecordVideo`.
 
-    ``info`` carries the physical values at t_{k+1}: ``t`` (s), ``reference`` (N), ``reference_rate``
-    (N/s), ``reference_acc`` (N/s²), ``force`` (true, N), ``force_measured`` (N), ``error`` (N, true),
-    ``delta`` (N, δ held over the sample), ``action_physical`` (plant unit), ``x`` (m), ``v`` (m/s).
+    ``info`` carries the physical values at t_{k+1}: ``t`` (s), ``reference`` (feasible, N),
+    ``reference_raw`` (N), ``reference_rate`` (N/s), ``reference_acc`` (N/s²), ``band_low``/``band_high``
+    (N, ±inf without a band), ``force`` (true, N), ``force_measured`` (N), ``error`` (N, true, vs the
+    feasible reference), ``delta`` (N, δ held over the sample), ``action_physical`` (plant unit), ``x``
+    (m), ``v`` (m/s), ``infeasible_fraction`` (of the episode); ``reset`` adds ``plant_scales``.
     """
 
-    metadata = {"render_modes": [], "render_fps": 30}
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 30}
 
-    def __init__(
-        self,
-        plant: str | Plant = "linear",
-        reference: str | SignalLike | Any = "sine",
-        disturbance: str | SignalLike | Any | None = "paper",
-        ts: float = 1e-4,
-        duration: float = 1.5,
-        reference_kwargs: dict[str, Any] | None = None,
-        disturbance_kwargs: dict[str, Any] | None = None,
-        plant_kwargs: dict[str, Any] | None = None,
-        obs_scales: ObservationScales | dict[str, float] | None = None,
-        force_noise_std: float = 0.0,
-        action_rate_weight: float = 0.0,
-        render_mode: str | None = None,
-    ) -> None:
-        self.ts = _positive("ts (sample time, s)", ts)
-        self.duration = _positive("duration (s)", duration)
-        self.n_steps = int(round(self.duration / self.ts))
-        if self.n_steps < 1:
-            raise ValueError(f"duration ({duration} s) must be at least one sample time ts ({ts} s)")
+    def __init__(self, render_mode: str | None = None, render_window: float = 0.2, **kwargs: Any) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode {render_mode!r} not supported; accepted: {self.metadata['render_modes']}")
         self.render_mode = render_mode
-        if force_noise_std < 0 or not math.isfinite(force_noise_std):
-            raise ValueError(f"force_noise_std must be a finite number >= 0 N, got {force_noise_std!r}")
-        self.force_noise_std = float(force_noise_std)
-        if action_rate_weight < 0 or not math.isfinite(action_rate_weight):
-            raise ValueError(f"action_rate_weight must be a finite number >= 0, got {action_rate_weight!r}")
-        self.action_rate_weight = float(action_rate_weight)
-        if isinstance(obs_scales, dict):
-            obs_scales = ObservationScales(**obs_scales)
-        self.obs_scales = obs_scales or ObservationScales()
-
-        self.plant = make_plant(plant, self.ts, **(plant_kwargs or {}))
-        self.reference = make_reference(reference, **(reference_kwargs or {}))
-        self.disturbance = make_disturbance(disturbance, **(disturbance_kwargs or {}))
-
+        self.render_window = _positive("render_window (s)", render_window)
+        self.config = cfg = EnvConfig(**kwargs)
+        self.ts, self.duration, self.n_steps, self.t_grid = cfg.ts, cfg.duration, cfg.n_steps, cfg.t_grid
+        self.obs_scales = cfg.obs_scales
+        self.force_noise_std = cfg.force_noise_std
+        self.action_rate_weight = cfg.action_rate_weight
+        self.plant = cfg.make_plant(1)
+        self.reference, self.disturbance, self.excitation = cfg.reference, cfg.disturbance, cfg.excitation
+        self.episode = cfg.make_episodes(self.plant, 1)
+        ep = self.episode
+        # 1-D views of row 0 (the arrays are refilled in place at every reset)
+        self._ref, self._ref_raw, self._dref, self._ddref = (
+            ep.reference[0],
+            ep.reference_raw[0],
+            ep.reference_rate[0],
+            ep.reference_acc[0],
+        )
+        self._delta, self._x, self._v, self._noise = ep.delta[0], ep.x[0], ep.v[0], ep.noise[0]
+        self._lo, self._hi = ep.band_low[0], ep.band_high[0]
+        self._step_plant = getattr(self.plant, "step_scalar", None) or self._step_batched
+        self._inv = cfg.inv_scales
         self.action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
         self.observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, shape=(len(OBS),), dtype=np.float32)
-
-        self.t_grid = np.arange(self.n_steps + 1) * self.ts
-        s = self.obs_scales
-        self._inv = np.array(
-            [
-                1 / s.force,
-                1 / s.force_rate,
-                1 / s.force_acc,
-                1 / s.force,
-                1 / s.force,
-                1 / s.displacement,
-                1 / s.velocity,
-                1.0,
-            ]
-        )
+        self._force_hist = np.zeros(self.n_steps + 1)
+        self._action_hist = np.zeros(self.n_steps + 1)
+        self._row = np.zeros(1, dtype=int)
+        self._renderer = None
         self._k = -1  # step() before reset() is an error
 
     # ---- the physical <-> normalised action map (documented, used by controllers) ------------------
@@ -206,6 +312,11 @@ class MRDamperForceTrackingEnv(gym.Env):
     @property
     def action_unit(self) -> str:
         return self.plant.action_unit
+
+    @property
+    def current_max(self) -> float | None:
+        """I_max (A) of a current-driven plant, None for the linear plant."""
+        return getattr(self.plant, "current_max", None)
 
     @property
     def linear_params(self):
@@ -225,30 +336,18 @@ class MRDamperForceTrackingEnv(gym.Env):
     # ---- Gymnasium API ------------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
-        rng = self.np_random
-        self.reference.reset(rng)
-        self.disturbance.reset(rng)
-        # The whole episode's signals at once: step() then only indexes arrays.
-        ref, dref, ddref = (np.asarray(a, dtype=float) for a in self.reference.evaluate(self.t_grid))
-        delta = np.asarray(self.disturbance.evaluate(self.t_grid)[0], dtype=float)
-        for name, arr in (
-            ("reference", ref),
-            ("reference rate", dref),
-            ("reference acceleration", ddref),
-            ("disturbance", delta),
-        ):
-            if arr.shape != self.t_grid.shape or not np.all(np.isfinite(arr)):
-                raise ValueError(f"{name} signal must give finite values shaped like t {self.t_grid.shape}")
-        self._ref, self._dref, self._ddref, self._delta = ref, dref, ddref, delta
-        # Piston motion: none for the linear plant (later plants take an excitation component).
-        self._x = np.zeros_like(self.t_grid)
-        self._v = np.zeros_like(self.t_grid)
-        self._force = float(self.plant.reset(rng))
+        ep = self.episode
+        ep.draw(self._row, [self.np_random])
+        self.plant.reset(self._row, None if ep.plant_scales is None else ep.plant_scales[self._row])
+        self._force = float(self.plant.force[0])
+        self._force_hist[0] = self._force
         self._prev_action = 0.0
         self._action_physical = float(self.action_to_physical(0.0))
         self._k = 0
-        self._force_measured = self._measure(self._force)
-        return self._observation(), self._info()
+        self._force_measured = self._force + self._noise[0] if self.force_noise_std else self._force
+        info = self._info()
+        info["plant_scales"] = tuple(float(s) for s in ep.scales[0])
+        return self._observation(), info
 
     def step(self, action):
         k = self._k
@@ -261,11 +360,15 @@ class MRDamperForceTrackingEnv(gym.Env):
             a = 1.0
         elif a < -1.0:
             a = -1.0
-        u = self.plant.action_low + 0.5 * (a + 1.0) * (self.plant.action_high - self.plant.action_low)
-        self._force = self.plant.step(u, self._delta[k], self._x[k], self._v[k])
+        lo, hi = self.plant.action_low, self.plant.action_high
+        u = lo + 0.5 * (a + 1.0) * (hi - lo)
+        x, v = self._x, self._v
+        self._force = force = self._step_plant(u, self._delta[k], x[k], v[k], x[k + 1], v[k + 1])
+        self._action_hist[k] = u
         self._k = k = k + 1
-        self._force_measured = self._measure(self._force)
-        e = (self._ref[k] - self._force) * self._inv[0]
+        self._force_hist[k] = force
+        self._force_measured = force + self._noise[k] if self.force_noise_std else force
+        e = (self._ref[k] - force) * self._inv[0]
         reward = -(e * e)
         if self.action_rate_weight:
             reward -= self.action_rate_weight * (a - self._prev_action) ** 2
@@ -273,11 +376,34 @@ class MRDamperForceTrackingEnv(gym.Env):
         self._action_physical = u
         return self._observation(), float(reward), False, k >= self.n_steps, self._info()
 
+    def render(self) -> np.ndarray | None:
+        """``rgb_array``: uint8 (400, 600, 3) plot of the last ``render_window`` s (None without render_mode)."""
+        if self.render_mode is None:
+            gym.logger.warn("render() called without render_mode; pass render_mode='rgb_array' to gym.make")
+            return None
+        from mr_env.rendering import TracePlot
+
+        if self._renderer is None:
+            current_range = (0.0, self.current_max) if self.current_max else (self.action_low, self.action_high)
+            self._renderer = TracePlot(current_range=current_range, labels=("reference", "force", "raw reference"))
+        k = max(self._k, 0)
+        k0 = max(0, k - int(round(self.render_window / self.ts)))
+        sl = slice(k0, k + 1)
+        unit = self.plant.action_unit
+        traces = [self._ref[sl], self._force_hist[sl], self._ref_raw[sl]]
+        actions = (
+            np.concatenate([self._action_hist[k0:k], [self._action_physical]]) if k > k0 else self._action_hist[sl]
+        )
+        title = f"t = {k * self.ts:.3f} s   action in {unit}"
+        return self._renderer.draw(self.t_grid[sl], traces, actions, title=title)
+
     # ---- helpers ------------------------------------------------------------------------------------
-    def _measure(self, force: float) -> float:
-        if self.force_noise_std:
-            return force + self.force_noise_std * float(self.np_random.standard_normal())
-        return force
+    def _step_batched(self, u: float, delta: float, x0: float, v0: float, x1: float, v1: float) -> float:
+        """Fallback for plants without ``step_scalar``."""
+        f = self.plant.step(
+            np.array([u]), np.array([delta]), np.array([x0]), np.array([v0]), np.array([x1]), np.array([v1])
+        )
+        return float(np.asarray(f).reshape(-1)[0])
 
     def _observation(self) -> np.ndarray:
         k = self._k
@@ -303,8 +429,11 @@ class MRDamperForceTrackingEnv(gym.Env):
         return {
             "t": k * self.ts,
             "reference": float(self._ref[k]),
+            "reference_raw": float(self._ref_raw[k]),
             "reference_rate": float(self._dref[k]),
             "reference_acc": float(self._ddref[k]),
+            "band_low": float(self._lo[k]),
+            "band_high": float(self._hi[k]),
             "force": float(self._force),
             "force_measured": float(self._force_measured),
             "error": float(self._ref[k] - self._force),
@@ -312,6 +441,7 @@ class MRDamperForceTrackingEnv(gym.Env):
             "action_physical": float(self._action_physical),
             "x": float(self._x[k]),
             "v": float(self._v[k]),
+            "infeasible_fraction": float(self.episode.infeasible[0]),
         }
 
 

@@ -1,19 +1,41 @@
-"""Plants: the linear block (eqs. 1-3), and the plant interface/registry the env composes."""
+"""Plants: the linear block (eqs. 1-3), the identified Hammerstein model, the virtual rig, and the plant
+interface/registry the env composes."""
 
-from mr_env.plants.base import Plant, make_plant, plant_names, register_plant
+from mr_env.plants.base import (
+    CURRENT_CONTINUOUS,
+    CURRENT_INTERMITTENT,
+    Plant,
+    check_current_max,
+    make_plant,
+    plant_names,
+    register_plant,
+)
+from mr_env.plants.hammerstein import HammersteinPlant
 from mr_env.plants.linear_block import A0, A1, K_GAIN, LinearBlock, LinearBlockParams, LinearPlant, zoh_discretize
+from mr_env.plants.rig_plant import RigPlant
+from mr_env.plants.variation import VARIATIONS, PlantVariation, make_variation
 
 register_plant("linear", LinearPlant)
+register_plant("hammerstein", HammersteinPlant)
+register_plant("rig", RigPlant)
 
 __all__ = [
     "A0",
     "A1",
+    "CURRENT_CONTINUOUS",
+    "CURRENT_INTERMITTENT",
+    "HammersteinPlant",
     "K_GAIN",
     "LinearBlock",
     "LinearBlockParams",
     "LinearPlant",
     "Plant",
+    "PlantVariation",
+    "RigPlant",
+    "VARIATIONS",
+    "check_current_max",
     "make_plant",
+    "make_variation",
     "plant_names",
     "register_plant",
     "zoh_discretize",

@@ -3,17 +3,19 @@
     current, x, v ──► RNN forward model ──► w (N) ──► G(s) = K / (s² + a1 s + a0) ──► F (N)
 
 Paper Sec. II-B, Fig. 6. This module only simulates whole sequences (identification, validation,
-figures); the batched per-step plant for the environment is built on the same two blocks elsewhere.
+figures); :class:`HammersteinPlant` is the batched per-step plant the environment runs, on the same blocks.
 """
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
 
+from mr_env.plants.base import CURRENT_CONTINUOUS, CurrentPlant, ResponseCache
 from mr_env.plants.linear_block import LinearBlock, LinearBlockParams
-from mr_env.plants.rnn import RNNModel, load_model
+from mr_env.plants.rnn import TS_RTOL, RNNModel, RNNStepper, load_model
 
 
 class HammersteinModel:
@@ -53,3 +55,120 @@ class HammersteinModel:
 
     def __repr__(self) -> str:
         return f"HammersteinModel({self.forward!r}, {self.linear.params})"
+
+
+class HammersteinPlant(CurrentPlant):
+    """The identified Hammerstein model as the env's plant (the default): action = coil current.
+
+        i_k, x_{k+1}, ẋ_{k+1} ──► forward RNN ──► w_k (N) ──(+ δ_k)──► G(s) ──► F_{k+1} (N)
+
+    The current ``i_k`` (A, in [0, ``current_max``]) is held over [t_k, t_{k+1}); the network sees it with
+    the piston motion at the end of the sample, the convention it was identified with (a force sample
+    depends on the current commanded before it, see :mod:`mr_env.plants.rig`). δ enters at the linear
+    block's input (eq. 3). Both blocks start at rest.
+
+    Args:
+        ts: sample time (s); must equal the model file's (a recurrent model only runs at its own ts).
+        model: a forward :class:`RNNModel`, a shipped model name or a ``.json`` path (default the shipped
+            ``"forward"`` model, identified on the virtual rig at 0.1 ms).
+        current_max: I_max in A, in (0, 2] (1 A continuous rating by default, 2 A intermittent).
+        linear: G(s); default the model file's (eq. 1).
+    """
+
+    def __init__(
+        self,
+        ts: float,
+        model: RNNModel | str | Path = "forward",
+        current_max: float = CURRENT_CONTINUOUS,
+        linear: LinearBlockParams | None = None,
+    ) -> None:
+        super().__init__(ts, current_max)
+        if isinstance(model, RNNModel):
+            if not math.isclose(model.ts, self.ts, rel_tol=TS_RTOL):
+                raise ValueError(
+                    f"forward model identified at ts = {model.ts:g} s but the env runs at ts = {self.ts:g} s; "
+                    "a recurrent model only runs at the sample time it was identified at"
+                )
+            forward = model
+        else:
+            forward = load_model(model, ts=self.ts)
+        if len(forward.inputs) != 3 or forward.kind != "forward":
+            raise ValueError(f"HammersteinPlant needs a forward model (current, x, v -> force); got {forward!r}")
+        self.model = forward
+        if linear is None:
+            linear = LinearBlockParams(**forward.linear_block) if forward.linear_block else LinearBlockParams()
+        self.linear_params = linear
+        self._cache = ResponseCache()
+        self.configure(1)
+
+    def configure(self, n: int) -> None:
+        self.n = int(n)
+        self._rnn = RNNStepper(self.model, self.n)
+        self._rnn0: RNNStepper | None = None  # the 0-A copy, only while plant variation is on
+        self.block = LinearBlock(self.ts, self.linear_params, self.n)
+        self._ys = np.ones(self.n)
+        self._vs = np.ones(self.n)
+        self._in = self._rnn.inputs
+
+    def reset(self, rows: np.ndarray, scales: np.ndarray | None = None) -> None:
+        self._rnn.reset(rows)
+        self.block.z[rows] = 0.0
+        if scales is None:
+            return
+        if self._rnn0 is None:
+            self._rnn0 = RNNStepper(self.model, self.n)
+            self._rnn0.inputs[:, 0] = 0.0
+        self._rnn0.reset(rows)
+        scales = np.asarray(scales, dtype=float).reshape(-1, 2)
+        self._ys[rows], self._vs[rows] = scales[:, 0], scales[:, 1]
+
+    @property
+    def force(self) -> np.ndarray:
+        return self.block.force
+
+    def step(self, action, delta, x0, v0, x1, v1) -> np.ndarray:
+        inp = self._in
+        inp[:, 0] = action
+        inp[:, 1] = x1
+        inp[:, 2] = v1
+        w = self._rnn.step()
+        if self._rnn0 is not None:
+            i0 = self._rnn0.inputs
+            i0[:, 1] = x1
+            i0[:, 2] = v1
+            w0 = self._rnn0.step()
+            w = self._vs * w0 + self._ys * (w - w0)
+        return self.block.step(w, delta)
+
+    def step_scalar(self, action: float, delta: float, x0: float, v0: float, x1: float, v1: float) -> float:
+        inp = self._in
+        inp[0, 0] = action
+        inp[0, 1] = x1
+        inp[0, 2] = v1
+        w = float(self._rnn.step()[0])
+        if self._rnn0 is not None:
+            i0 = self._rnn0.inputs
+            i0[0, 1] = x1
+            i0[0, 2] = v1
+            w0 = float(self._rnn0.step()[0])
+            w = float(self._vs[0]) * w0 + float(self._ys[0]) * (w - w0)
+        return self.block.step_scalar(w, delta)
+
+    def _network(self, current: np.ndarray, x1: np.ndarray, v1: np.ndarray) -> np.ndarray:
+        inputs = np.stack([current, x1, v1], axis=-1)
+        return RNNStepper(self.model, current.shape[1]).simulate(inputs)
+
+    def response(
+        self, current: np.ndarray, x: np.ndarray, v: np.ndarray, delta: np.ndarray, scales: np.ndarray | None = None
+    ) -> np.ndarray:
+        """Force (T + 1, m) from rest for currents (T, m), motion (T + 1, m) and δ (T, m); see :class:`Plant`."""
+        current = np.asarray(current, dtype=float)
+        x1, v1 = np.asarray(x, dtype=float)[1:], np.asarray(v, dtype=float)[1:]
+        w = self._cache.columns(current, x1, v1, self._network)
+        if scales is not None:
+            scales = np.asarray(scales, dtype=float).reshape(-1, 2)
+            w0 = self._cache.columns(np.zeros_like(current), x1, v1, self._network)
+            w = scales[:, 1] * w0 + scales[:, 0] * (w - w0)
+        force = np.zeros((current.shape[0] + 1, current.shape[1]))
+        force[1:] = LinearBlock(self.ts, self.linear_params).simulate(w + delta)
+        return force

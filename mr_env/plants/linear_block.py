@@ -184,6 +184,7 @@ class LinearPlant:
 
     action_unit = "N"
     action_name = "force command u"
+    supports_variation = False
 
     def __init__(
         self,
@@ -197,12 +198,23 @@ class LinearPlant:
                 f"action_range must be a finite (low, high) pair with high > low (N), got {action_range!r}"
             )
         self.action_low, self.action_high = lo, hi
-        self.block = LinearBlock(ts, params)
-        self.linear_params = self.block.params
+        self.ts = float(ts)
+        self.linear_params = params or LinearBlockParams()
+        self.configure(1)
 
-    def reset(self, rng: np.random.Generator) -> float:
-        self.block.reset(0.0)
-        return 0.0
+    def configure(self, n: int) -> None:
+        self.n = int(n)
+        self.block = LinearBlock(self.ts, self.linear_params, self.n)
 
-    def step(self, action: float, delta: float, x: float, v: float) -> float:
+    def reset(self, rows: np.ndarray, scales: np.ndarray | None = None) -> None:
+        self.block.z[rows] = 0.0
+
+    @property
+    def force(self) -> np.ndarray:
+        return self.block.force
+
+    def step(self, action, delta, x0, v0, x1, v1) -> np.ndarray:
+        return self.block.step(action, delta)
+
+    def step_scalar(self, action: float, delta: float, x0: float, v0: float, x1: float, v1: float) -> float:
         return self.block.step_scalar(action, delta)

@@ -282,6 +282,18 @@ class BoucWenRig:
         self.u[:] = current
         self.force_true[:] = self._c.k1 * (0.0 - self._c.x0)
 
+    def set_params(self, params: BoucWenParams | Sequence[BoucWenParams]) -> None:
+        """Replace the parameters (one set, or one per damper) keeping the state; η must not change
+        (the exact current-lag factors are precomputed)."""
+        coef = _Coef(params, self.n)
+        if not np.array_equal(np.broadcast_to(coef.eta, (self.n,)), np.broadcast_to(self._c.eta, (self.n,))):
+            raise ValueError("set_params cannot change eta (the current-lag rate); build a new rig")
+        if isinstance(coef.eta, np.ndarray) and isinstance(self._c.eta, float):
+            self._decay = [np.full(self.n, d) for d in self._decay]
+        elif isinstance(coef.eta, float) and isinstance(self._c.eta, np.ndarray):
+            self._decay = [float(d[0]) for d in self._decay]
+        self.params, self._c = params, coef
+
     @property
     def state(self) -> np.ndarray:
         """A copy of the state, shape ``(n, 3)``: columns y (m), z (m), u (A)."""

@@ -1,15 +1,33 @@
 """Signals: reference forces, disturbances δ(t) and piston excitation, with a common interface."""
 
 from mr_env.signals.disturbances import DISTURBANCES, make_disturbance, register_disturbance
+from mr_env.signals.excitation import (
+    EXCITATIONS,
+    CallableExcitation,
+    ExcitationRegistry,
+    RoadExcitation,
+    check_motion,
+    make_excitation,
+    register_excitation,
+    sine_excitation,
+)
 from mr_env.signals.references import REFERENCES, Signal, SignalLike, make_reference, register_reference
 
 __all__ = [
     "DISTURBANCES",
+    "EXCITATIONS",
     "REFERENCES",
+    "CallableExcitation",
+    "ExcitationRegistry",
+    "RoadExcitation",
     "Signal",
     "SignalLike",
+    "check_motion",
     "make_disturbance",
+    "make_excitation",
     "make_reference",
     "register_disturbance",
+    "register_excitation",
     "register_reference",
+    "sine_excitation",
 ]

@@ -4,7 +4,7 @@ Every excitation is a small component with one interface, so the rig, the data g
 the environment can swap them freely:
 
 - ``reset(rng=None)`` — start a new realisation. Deterministic signals ignore ``rng``; random ones
-  (a later road-like excitation) draw their realisation from the given :class:`numpy.random.Generator`
+  (:class:`RoadExcitation`) draw their realisation from the given :class:`numpy.random.Generator`
   (or seed) here, never in ``__call__``, so evaluation is a pure function of time afterwards.
 - ``__call__(t) -> (x, v)`` — Python floats at one time ``t`` (s); the cheap scalar path for a
   step-by-step loop.
@@ -13,15 +13,24 @@ the environment can swap them freely:
 Velocities are analytic (never differentiated numerically): the rig's Bouc–Wen ż equation is driven by
 ẋ and a differenced noisy displacement would corrupt it (RIG.md, "Numerics").
 
-The damper's usable stroke is ±37 mm (RD-8041-1, 74 mm); excitations check their amplitude against it.
+The damper's usable stroke is ±37 mm (RD-8041-1, 74 mm); excitations check their amplitude against it,
+and :func:`check_motion` checks an evaluated (e.g. user-supplied) motion against it.
+
+:data:`EXCITATIONS` names the built-ins (``"none"``, ``"sine"``, ``"road"``) for :func:`make_excitation`,
+which also accepts an instance or a plain function ``f(t) -> (x, v)``.
 """
 
 from __future__ import annotations
 
 import math
+import numbers
 from abc import ABC, abstractmethod
+from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
+
+from mr_env.signals.references import SignalLike, SignalRegistry
 
 #: Half of the RD-8041-1 stroke (74 mm): the largest displacement magnitude an excitation may reach (m).
 STROKE_HALF = 0.037
@@ -43,8 +52,23 @@ def check_stroke(peak_displacement: float, what: str = "excitation") -> None:
         )
 
 
+def _positive(owner: str, name: str, value: float, unit: str) -> float:
+    """``value`` as a float, or ``ValueError`` unless it is a positive finite number (in ``unit``)."""
+    try:
+        number = float(value)
+        ok = math.isfinite(number) and number > 0
+    except (TypeError, ValueError):
+        ok = False
+    if not ok:
+        raise ValueError(f"{owner}: {name} must be a positive finite number ({unit}), got {value!r}")
+    return number
+
+
 class Excitation(ABC):
     """Base class of piston excitations (see the module docstring for the interface)."""
+
+    #: True when ``reset`` draws a new realisation (a vector env then keeps one copy per row).
+    random = False
 
     def reset(self, rng: np.random.Generator | int | None = None) -> None:  # noqa: B027 (optional hook)
         """Start a new realisation; deterministic excitations have nothing to do."""
@@ -147,3 +171,279 @@ class SineExcitation(Excitation):
 
     def __repr__(self) -> str:
         return f"SineExcitation(amplitude={self.amplitude!r}, frequency={self.frequency!r}, phase={self.phase!r})"
+
+
+def check_motion(x: np.ndarray, v: np.ndarray, what: str = "excitation") -> None:
+    """Raise ``ValueError`` unless an evaluated motion is usable: ``x`` (m) and ``v`` (m/s) of one shape,
+    all finite, and ``max |x|`` within the ±37 mm stroke (see :func:`check_stroke`).
+
+    For an env to check a user's excitation once it has evaluated it on the episode's time grid.
+    """
+    x, v = np.asarray(x, dtype=float), np.asarray(v, dtype=float)
+    if x.shape != v.shape:
+        raise ValueError(f"{what}: displacement and velocity must have the same shape, got {x.shape} and {v.shape}")
+    for name, a in (("displacement", x), ("velocity", v)):
+        bad = np.count_nonzero(~np.isfinite(a))
+        if bad:
+            raise ValueError(f"{what}: {name} must be finite, got {bad} NaN/inf value(s) of {a.size}")
+    if x.size:
+        check_stroke(float(np.max(np.abs(x))), what)
+
+
+class RoadExcitation(Excitation):
+    """A random, band-limited, road-like displacement within the stroke: x(t) = Σ A_i sin(2π f_i t + φ_i).
+
+    The ``n_components`` frequencies f_i are log-spaced over ``band``: f_i lies in the i-th of ``n_components``
+    equal bins of log f, at the bin centre jittered by up to ±1/4 bin (so every f_i lies inside ``band``).
+    The amplitudes follow an ISO 8608-like displacement spectrum S_x(f) ∝ f⁻² (a flat velocity spectrum):
+    A_i ∝ √(S_x(f_i) Δf_i) with Δf_i ∝ f_i on the log grid, i.e. A_i ∝ f_i^(-1/2). The phases φ_i are
+    uniform in [0, 2π). The velocity is analytic, ẋ(t) = Σ 2π f_i A_i cos(2π f_i t + φ_i).
+
+    The realisation is scaled so that the RMS of ẋ over the horizon grid (``horizon`` s at 1 ms, both ends
+    included) is ``rms_velocity``. If the realisation's max |x| over the horizon then exceeds
+    ``peak_displacement``, the whole realisation (x and ẋ alike) is scaled down so max |x| equals
+    ``peak_displacement`` (less a 1e-12 relative margin against rounding): its velocity RMS is then below
+    ``rms_velocity`` (see :attr:`realised_rms_velocity` and :attr:`peak_limited`). max |x| is taken over
+    the continuous span [0, ``horizon``]: the grid's maximum, refined between grid points (Newton's method
+    on ẋ = 0), so a finer time grid inside the horizon stays within the limit too.
+
+    After ``horizon`` (and before 0) the quasi-periodic sum is not bounded by ``peak_displacement``: use a
+    ``horizon`` at least as long as the motion is evaluated for.
+
+    The realisation is drawn at :meth:`reset` and fixed afterwards; the constructor draws a default one
+    from ``np.random.default_rng(0)``.
+
+    Args:
+        rms_velocity: target RMS of ẋ over the horizon, m/s (> 0).
+        band: (low, high) frequency band in Hz, ``0 < low < high ≤ 250`` (the 1 ms grid then has at least
+            4 samples a period of every component).
+        n_components: number of sinusoids (integer ≥ 1).
+        peak_displacement: the largest |x| allowed, m, ``0 < peak ≤ 0.037`` (the stroke).
+        horizon: the span, s (> 0), starting at t = 0, over which the RMS and the peak are computed.
+    """
+
+    random = True
+
+    #: Spacing of the horizon grid used for the RMS and the peak (s).
+    GRID_STEP = 1e-3
+    #: The highest band edge accepted (Hz): 4 samples a period on the 1 ms grid.
+    MAX_FREQUENCY = 250.0
+    _CHUNK = 1 << 16  # rows of the (T, n_components) phase matrix evaluated at once (bounds memory)
+
+    def __init__(
+        self,
+        rms_velocity: float = 0.1,
+        band: Sequence[float] = (0.5, 8.0),
+        n_components: int = 24,
+        peak_displacement: float = 0.03,
+        horizon: float = 10.0,
+    ) -> None:
+        self.rms_velocity = _positive("RoadExcitation", "rms_velocity", rms_velocity, "m/s")
+        self.band = self._check_band(band)
+        if isinstance(n_components, bool) or not isinstance(n_components, numbers.Integral) or n_components < 1:
+            raise ValueError(f"RoadExcitation: n_components must be an integer >= 1, got {n_components!r}")
+        self.n_components = int(n_components)
+        self.peak_displacement = _positive("RoadExcitation", "peak_displacement", peak_displacement, "m")
+        check_stroke(self.peak_displacement, "RoadExcitation")
+        self.horizon = _positive("RoadExcitation", "horizon", horizon, "s")
+        self.reset(np.random.default_rng(0))
+
+    def _check_band(self, band: Sequence[float]) -> tuple[float, float]:
+        try:
+            lo, hi = (float(f) for f in band)
+        except (TypeError, ValueError):
+            raise ValueError(f"RoadExcitation: band must be a (low, high) pair in Hz, got {band!r}") from None
+        if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo < hi <= self.MAX_FREQUENCY):
+            raise ValueError(
+                f"RoadExcitation: band must satisfy 0 < low < high <= {self.MAX_FREQUENCY:g} Hz (finite), got {band!r}"
+            )
+        return lo, hi
+
+    def horizon_grid(self) -> np.ndarray:
+        """The times (s) on which the RMS velocity and the peak are computed: 0 … ``horizon``, step ≤ 1 ms."""
+        n = math.ceil(self.horizon / self.GRID_STEP - 1e-9)
+        return np.linspace(0.0, self.horizon, n + 1)
+
+    def reset(self, rng: np.random.Generator | int | None = None) -> None:
+        """Draw a new realisation from ``rng`` (a Generator, used as is; an int seed; or None: fresh entropy).
+
+        Draws only from ``rng`` (jitters, then phases), never from NumPy's global state.
+        """
+        rng = np.random.default_rng(rng)
+        n = self.n_components
+        lo, hi = np.log(self.band)
+        width = (hi - lo) / n
+        self.frequencies = np.exp(lo + width * (np.arange(n) + 0.5 + rng.uniform(-0.25, 0.25, n)))
+        self.phases = rng.uniform(0.0, 2.0 * math.pi, n)
+        self._omega = 2.0 * math.pi * self.frequencies
+        self._set_amplitudes(self.frequencies**-0.5)
+        grid = self.horizon_grid()
+        x, v = self.evaluate(grid)
+        scale = self.rms_velocity / math.sqrt(float(np.mean(v * v)))
+        peak = scale * self._horizon_peak(grid, x)
+        if peak > self.peak_displacement:
+            scale *= self.peak_displacement / peak * (1.0 - 1e-12)
+        self._set_amplitudes(scale * self.amplitudes)
+        x, v = self.evaluate(grid)
+        self._peak = self._horizon_peak(grid, x)
+        self._max_velocity = float(np.max(np.abs(v)))
+        self._rms_velocity = math.sqrt(float(np.mean(v * v)))
+
+    def _horizon_peak(self, grid: np.ndarray, x: np.ndarray) -> float:
+        """max |x| over [0, horizon] (m): the grid's maximum, refined between grid points by Newton's method
+        on ẋ = 0 from every grid point that the curvature bound ½ max|ẍ| Δt² leaves as a candidate."""
+        dt = float(grid[1] - grid[0])
+        accel = self._velocity_amplitudes * self._omega  # |ẍ| ≤ Σ A_i ω_i²
+        ax = np.abs(x)
+        peak = float(ax.max())
+        t = grid[ax >= peak - 0.5 * float(accel.sum()) * dt * dt]
+        lo, hi = np.maximum(t - dt, 0.0), np.minimum(t + dt, self.horizon)
+        for _ in range(6):  # quadratic convergence from within one grid step
+            ph = np.multiply.outer(t, self._omega) + self.phases
+            s = np.sin(ph)
+            peak = max(peak, float(np.max(np.abs(s @ self.amplitudes))))
+            t = np.clip(t + (np.cos(ph) @ self._velocity_amplitudes) / (s @ accel), lo, hi)  # t - ẋ/ẍ
+        return peak
+
+    def _set_amplitudes(self, amplitudes: np.ndarray) -> None:
+        self.amplitudes = np.asarray(amplitudes, dtype=float)
+        self._velocity_amplitudes = self._omega * self.amplitudes
+
+    @property
+    def max_velocity(self) -> float:
+        """Largest |ẋ| on the horizon grid (m/s)."""
+        return self._max_velocity
+
+    @property
+    def peak(self) -> float:
+        """Largest |x| over [0, ``horizon``] (m); ≤ ``peak_displacement``."""
+        return self._peak
+
+    @property
+    def realised_rms_velocity(self) -> float:
+        """RMS of ẋ on the horizon grid (m/s): ``rms_velocity``, or less where the peak limit applied."""
+        return self._rms_velocity
+
+    @property
+    def peak_limited(self) -> bool:
+        """Whether the realisation was scaled down to ``peak_displacement`` (its RMS velocity is then lower)."""
+        return self._rms_velocity < self.rms_velocity * (1.0 - 1e-9)
+
+    def __call__(self, t: float) -> tuple[float, float]:
+        ph = self._omega * float(t) + self.phases
+        return float(self.amplitudes @ np.sin(ph)), float(self._velocity_amplitudes @ np.cos(ph))
+
+    def evaluate(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        t = np.asarray(t, dtype=float)
+        flat = t.ravel()
+        x, v = np.empty_like(flat), np.empty_like(flat)
+        for i in range(0, flat.size, self._CHUNK):
+            ph = np.multiply.outer(flat[i : i + self._CHUNK], self._omega) + self.phases
+            x[i : i + self._CHUNK] = np.sin(ph) @ self.amplitudes
+            v[i : i + self._CHUNK] = np.cos(ph) @ self._velocity_amplitudes
+        return x.reshape(t.shape), v.reshape(t.shape)
+
+    def __repr__(self) -> str:
+        return (
+            f"RoadExcitation(rms_velocity={self.rms_velocity!r}, band={self.band!r}, "
+            f"n_components={self.n_components!r}, peak_displacement={self.peak_displacement!r}, "
+            f"horizon={self.horizon!r})"
+        )
+
+
+class CallableExcitation(Excitation):
+    """Wrap a user function ``fn(t) -> (x, v)``: displacement (m) and velocity (m/s) at time t (s).
+
+    ``fn`` may be vectorised: :meth:`evaluate` first calls it on the whole array and falls back to one call
+    per time when that fails or returns arrays of another shape. Its values are not checked here; an env
+    checks them with :func:`check_motion` after evaluating. ``reset`` has nothing to draw.
+    """
+
+    def __init__(self, fn: Callable[[Any], Any]) -> None:
+        if not callable(fn):
+            raise TypeError(f"CallableExcitation: fn must be callable as fn(t) -> (x, v), got {type(fn).__name__}")
+        self.fn = fn
+
+    def __call__(self, t: float) -> tuple[float, float]:
+        x, v = self.evaluate(np.asarray(float(t)))
+        return float(x), float(v)
+
+    def evaluate(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        t = np.asarray(t, dtype=float)
+        try:
+            x, v = (np.asarray(a, dtype=float) for a in self.fn(t))
+            if x.shape != t.shape or v.shape != t.shape:
+                raise ValueError
+        except Exception:  # not vectorised: fall back to one call per time
+            xv = [self._pair(self.fn(float(s))) for s in t.ravel()]
+            xv = np.array(xv, dtype=float).reshape(*t.shape, 2)
+            x, v = xv[..., 0], xv[..., 1]
+        return x, v
+
+    @staticmethod
+    def _pair(out: Any) -> tuple[float, float]:
+        try:
+            x, v = out
+            return float(x), float(v)
+        except (TypeError, ValueError):
+            raise ValueError(
+                f"user excitation function must return a pair (x in m, v in m/s) of numbers, got {out!r}"
+            ) from None
+
+    @property
+    def max_velocity(self) -> float:
+        raise NotImplementedError("CallableExcitation: max |ẋ| of a user function is unknown; evaluate it")
+
+    def __repr__(self) -> str:
+        return f"CallableExcitation({self.fn!r})"
+
+
+def sine_excitation(
+    v_max: float = 0.131, amplitude: float = PAPER_AMPLITUDE, frequency: float | None = None, phase: float = 0.0
+) -> SineExcitation:
+    """The ``"sine"`` excitation: X sin(2π f t + φ) with X = ``amplitude`` (m) and φ = ``phase`` (rad).
+
+    With ``frequency`` (Hz) given it is used and ``v_max`` is ignored. Otherwise f follows from the peak
+    velocity ``v_max`` (m/s): the paper's test (:meth:`SineExcitation.paper_preset`, e.g. 0.131 → 1 Hz) when
+    ``v_max`` is one of :data:`PAPER_MAX_VELOCITIES` and ``amplitude`` is the paper's 20.85 mm, else
+    f = v_max / (2π X) (:meth:`SineExcitation.from_max_velocity`).
+    """
+    if frequency is not None:
+        return SineExcitation(amplitude, frequency, phase)
+    if float(amplitude) == PAPER_AMPLITUDE:
+        try:
+            return SineExcitation.paper_preset(v_max, phase)
+        except ValueError:  # not one of the paper's velocities
+            pass
+    return SineExcitation.from_max_velocity(v_max, amplitude, phase)
+
+
+ExcitationSpec = str | Excitation | SignalLike | Callable[[Any], Any] | None
+
+
+class ExcitationRegistry(SignalRegistry):
+    """:class:`~mr_env.signals.references.SignalRegistry` for excitations: ``None`` means ``"none"`` and a
+    plain function ``f(t) -> (x, v)`` is wrapped as :class:`CallableExcitation`."""
+
+    def make(self, spec: ExcitationSpec, **kwargs: Any) -> Excitation | SignalLike:
+        """An excitation from a registered name (with ``kwargs``), an instance (any object with ``reset(rng)``
+        and ``evaluate(t)``), a function ``f(t) -> (x, v)``, or None (= ``"none"``)."""
+        spec = "none" if spec is None else spec
+        if callable(spec) and not isinstance(spec, str | SignalLike) and not kwargs:
+            return CallableExcitation(spec)
+        return super().make(spec, **kwargs)  # names, instances, and the errors for everything else
+
+
+#: Built-in excitations. Names are accepted by :func:`make_excitation`.
+EXCITATIONS = ExcitationRegistry("excitation", {"none": NoExcitation, "sine": sine_excitation, "road": RoadExcitation})
+
+
+def make_excitation(spec: ExcitationSpec, **kwargs: Any) -> Excitation | SignalLike:
+    """An excitation from a name in :data:`EXCITATIONS` (with kwargs), an instance, a function
+    ``f(t) -> (x, v)``, or None (= ``"none"``)."""
+    return EXCITATIONS.make(spec, **kwargs)
+
+
+def register_excitation(name: str, factory: Callable[..., Excitation | SignalLike]) -> None:
+    """Make ``name`` usable with :func:`make_excitation` (``factory(**kwargs)`` builds the excitation)."""
+    EXCITATIONS.register(name, factory)

@@ -61,6 +61,10 @@ class Signal:
         start_time: when the shape begins (s, >= 0).
     """
 
+    #: False: ``reset`` draws nothing, every episode is the same signal (a vector env evaluates it once).
+    #: Components without this attribute are treated as random.
+    random = False
+
     def __init__(self, offset: float = 0.0, start_time: float = 0.0) -> None:
         self.offset = _check_finite("offset", offset)
         self.start_time = _check_finite("start_time", start_time)
@@ -264,6 +268,8 @@ class RandomMultisine(Multisine):
         super().__init__(offset=self.offset_range[0], start_time=start_time)
         self.reset(np.random.default_rng(0))
 
+    random = True
+
     def reset(self, rng: np.random.Generator) -> None:
         lo, hi = np.log(self.frequency_range)
         f = np.exp(rng.uniform(lo, hi, self.n_components))
@@ -299,6 +305,8 @@ class RandomSteps(Signal):
             raise ValueError(f"ramp_probability must lie in [0, 1], got {ramp_probability!r}")
         self.horizon = _check_finite("horizon (s)", horizon, positive=True)
         self.reset(np.random.default_rng(0))
+
+    random = True
 
     def reset(self, rng: np.random.Generator) -> None:
         starts, y0, slopes, durations = [0.0], [float(rng.uniform(*self.level_range))], [0.0], [0.0]
@@ -367,6 +375,56 @@ class CallableSignal(Signal):
         return self._apply(self.fn, tau), self._apply(self.derivative, tau), self._apply(self.second_derivative, tau)
 
 
+class ReachableReference:
+    """A reference force reachable by construction: the plant's own response to a hidden random current.
+
+    At every reset a random current profile is drawn (levels uniform in ``level_range`` × I_max, held for
+    ``hold_range`` s, joined by steps or ramps, see :class:`RandomSteps`); the env then simulates *its own
+    plant* (same piston motion, δ and plant variation) under that current and uses the force as F*. A
+    perfect controller could track it exactly, so the tracking error measures the controller alone.
+    F*' and F*'' are the response's numerical derivatives (central differences).
+
+    Only usable inside the env (``reference="reachable"``), which owns the plant; ``evaluate`` raises.
+
+    Args:
+        level_range: current levels as fractions of I_max, within [0, 1].
+        hold_range, ramp_range: durations in s; ramp_probability in [0, 1]; horizon in s.
+    """
+
+    random = True
+    needs_plant = True
+
+    def __init__(
+        self,
+        level_range: Sequence[float] = (0.0, 1.0),
+        hold_range: Sequence[float] = (0.05, 0.3),
+        ramp_range: Sequence[float] = (0.01, 0.1),
+        ramp_probability: float = 0.5,
+        horizon: float = 10.0,
+    ) -> None:
+        lo, hi = _check_range("level_range (fraction of I_max)", level_range)
+        if lo < 0.0 or hi > 1.0:
+            raise ValueError(f"level_range must lie within [0, 1] (fractions of I_max), got {level_range!r}")
+        self.profile = RandomSteps((lo, hi), hold_range, ramp_range, ramp_probability, horizon)
+
+    def reset(self, rng: np.random.Generator) -> None:
+        self.profile.reset(rng)
+
+    def current(self, t: np.ndarray, current_max: float) -> np.ndarray:
+        """The hidden current profile (A) at times ``t`` (s)."""
+        return np.clip(self.profile.evaluate(t)[0], 0.0, 1.0) * current_max
+
+    def evaluate(self, t: np.ndarray | float) -> Triple:
+        raise TypeError(
+            "ReachableReference is the plant's own response and needs the env's plant; use it as "
+            "reference='reachable' (or pass the instance) in MRDamperForceTracking-v0"
+        )
+
+    def __repr__(self) -> str:
+        p = self.profile
+        return f"ReachableReference(level_range={p.level_range}, hold_range={p.hold_range}, ramp_range={p.ramp_range})"
+
+
 class SignalRegistry:
     """Name → factory map, so users can register their own signals next to the built-ins."""
 
@@ -413,6 +471,7 @@ REFERENCES = SignalRegistry(
         "multisine": Multisine,
         "random_multisine": RandomMultisine,
         "random_steps": RandomSteps,
+        "reachable": ReachableReference,
     },
 )
 

@@ -1,0 +1,189 @@
+"""Per-episode signals of a batch of envs: reference (raw and feasible), δ, piston motion, plant scales.
+
+Everything an episode needs that does not depend on the controller is drawn at reset, on the whole time
+grid, so a step only indexes arrays. The single env (a batch of one) and the vector env (a batch of
+``num_envs``) share this code, which is what makes row ``i`` of a vector env seeded ``s + i`` identical
+to a single env seeded ``s + i``: each row draws from its own generator in the same order —
+
+    reference.reset(rng), disturbance.reset(rng), excitation.reset(rng), plant variation, load-cell noise.
+
+Feasible references
+-------------------
+A semi-active damper only dissipates: at each instant the force it can produce lies between its response
+at 0 A and at I_max for the present piston motion (and δ, and the episode's plant variation). With a plant
+that offers ``response`` (``"hammerstein"``, ``"rig"``) the env computes that band from the plant itself and
+projects the raw reference onto it: ``F*_f = clip(F*, band_low, band_high)``; where the reference is
+clipped, F*' and F*'' are the band edge's (central differences). The reward and the metrics use F*_f.
+``reference="reachable"`` is feasible by construction (the plant's response to a hidden current) and is
+not projected.
+"""
+
+from __future__ import annotations
+
+import copy
+from typing import Any
+
+import numpy as np
+
+from mr_env.plants.variation import PlantVariation
+from mr_env.signals.excitation import check_motion
+
+#: rows of the per-episode arrays, all shaped (n, T + 1)
+SERIES = (
+    "reference_raw",
+    "reference",
+    "reference_rate",
+    "reference_acc",
+    "band_low",
+    "band_high",
+    "delta",
+    "x",
+    "v",
+    "noise",
+)
+
+
+def _derivatives(y: np.ndarray, ts: float) -> tuple[np.ndarray, np.ndarray]:
+    """Central-difference first and second derivatives along the last axis (one-sided at the ends)."""
+    dy = np.gradient(y, ts, axis=-1)
+    return dy, np.gradient(dy, ts, axis=-1)
+
+
+class EpisodeSignals:
+    """The episode signals of ``n`` rows on the grid ``t`` (s): arrays ``(n, T + 1)`` named in :data:`SERIES`
+    (N, N/s, N/s², m, m/s), plus ``scales`` (n, 2) and ``infeasible`` (n,), the fraction of samples where
+    the raw reference lay outside the band.
+
+    Args:
+        t: the time grid (T + 1,), s.
+        reference, disturbance, excitation: components (deep-copied per row unless ``random`` is False).
+        variation: the plant variation drawn per episode.
+        plant: the batched plant (its ``response`` bounds the feasible force, if it has one).
+        current_max: I_max (A) for a current-driven plant, else None.
+        force_noise_std: load-cell noise (N); drawn up front per episode.
+        feasible: project the reference onto the band (when the plant can compute it).
+        n: number of rows.
+    """
+
+    def __init__(
+        self,
+        t: np.ndarray,
+        reference: Any,
+        disturbance: Any,
+        excitation: Any,
+        variation: PlantVariation,
+        plant: Any,
+        current_max: float | None,
+        force_noise_std: float,
+        feasible: bool,
+        n: int,
+    ) -> None:
+        self.t = t
+        self.ts = float(t[1] - t[0]) if t.size > 1 else 1.0
+        self.n = n
+        self.plant = plant
+        self.current_max = current_max
+        self.variation = variation
+        self.force_noise_std = force_noise_std
+        self.has_band = hasattr(plant, "response") and current_max is not None
+        self.reachable = bool(getattr(reference, "needs_plant", False))
+        if self.reachable and not self.has_band:
+            raise ValueError(
+                "reference='reachable' needs a current-driven plant with an offline response "
+                "('hammerstein' or 'rig'); this plant has none"
+            )
+        self.feasible = bool(feasible) and self.has_band and not self.reachable
+        self.components = [self._per_row(c) for c in (reference, disturbance, excitation)]
+        self._shared: dict[int, tuple[np.ndarray, ...]] = {}
+        shape = (n, t.size)
+        for name in SERIES:
+            setattr(self, name, np.zeros(shape))
+        self.scales = np.ones((n, 2))
+        self.infeasible = np.zeros(n)
+        self.hidden_current = np.zeros((n, t.size - 1)) if self.reachable else None
+
+    def _per_row(self, component: Any) -> list[Any]:
+        if getattr(component, "random", True):
+            return [component] + [copy.deepcopy(component) for _ in range(self.n - 1)]
+        return [component] * self.n
+
+    def _evaluate(self, component: Any, what: str) -> tuple[np.ndarray, ...]:
+        """Evaluate a component on the grid (once for a deterministic shared one) and check the result."""
+        key = id(component)
+        if not getattr(component, "random", True) and key in self._shared:
+            return self._shared[key]
+        out = tuple(np.asarray(a, dtype=float) for a in component.evaluate(self.t))
+        for i, arr in enumerate(out):
+            if arr.shape != self.t.shape or not np.all(np.isfinite(arr)):
+                raise ValueError(
+                    f"{what} signal (output {i}) must give finite values shaped like t {self.t.shape}; "
+                    f"got shape {arr.shape}{' with NaN/inf' if arr.shape == self.t.shape else ''}"
+                )
+        if what == "excitation":
+            check_motion(out[0], out[1], f"excitation {component!r}")
+        if not getattr(component, "random", True):
+            self._shared[key] = out
+        return out
+
+    def draw(self, rows: np.ndarray, rngs: list[np.random.Generator]) -> None:
+        """Draw new episodes for ``rows`` (int indices), row ``r`` from ``rngs[r]``."""
+        rows = np.asarray(rows, dtype=int)
+        refs, dists, excs = self.components
+        for r in rows:
+            rng = rngs[r]
+            for comp in (refs[r], dists[r], excs[r]):
+                comp.reset(rng)
+            if self.variation.is_random or not self.variation.is_identity:
+                self.scales[r] = self.variation.draw(rng)
+            if self.force_noise_std:
+                self.noise[r] = self.force_noise_std * rng.standard_normal(self.t.size)
+            if not self.reachable:
+                self.reference_raw[r], self.reference_rate[r], self.reference_acc[r] = self._evaluate(
+                    refs[r], "reference"
+                )
+            else:
+                self.hidden_current[r] = refs[r].current(self.t[:-1], self.current_max)
+            self.delta[r] = self._evaluate(dists[r], "disturbance")[0]
+            self.x[r], self.v[r] = self._evaluate(excs[r], "excitation")[:2]
+        self.reference[rows] = self.reference_raw[rows]
+        self.band_low[rows], self.band_high[rows] = -np.inf, np.inf
+        self.infeasible[rows] = 0.0
+        if self.has_band:
+            self._bound(rows)
+
+    @property
+    def plant_scales(self) -> np.ndarray | None:
+        """Scales to hand the plant at reset, or None for the nominal plant."""
+        return None if self.variation.is_identity else self.scales
+
+    def _bound(self, rows: np.ndarray) -> None:
+        m, T = rows.size, self.t.size - 1
+        levels = [0.0, self.current_max]
+        cols = [np.full((T, m), c) for c in levels]
+        if self.reachable:
+            cols.append(self.hidden_current[rows].T)
+        k = len(cols)
+        current = np.concatenate(cols, axis=1)
+        tile = lambda a: np.tile(a[rows].T, (1, k))  # noqa: E731 (time-major, one block per current)
+        scales = None if self.variation.is_identity else np.tile(self.scales[rows], (k, 1))
+        force = self.plant.response(current, tile(self.x), tile(self.v), tile(self.delta)[:T], scales).T
+        f0, f1 = force[:m], force[m : 2 * m]
+        lo, hi = np.minimum(f0, f1), np.maximum(f0, f1)
+        self.band_low[rows], self.band_high[rows] = lo, hi
+        if self.reachable:
+            ref = force[2 * m :]
+            self.reference_raw[rows] = ref
+            self.reference[rows] = ref
+            self.reference_rate[rows], self.reference_acc[rows] = _derivatives(ref, self.ts)
+        raw = self.reference_raw[rows]
+        outside_lo, outside_hi = raw < lo, raw > hi
+        self.infeasible[rows] = np.mean(outside_lo | outside_hi, axis=1)
+        if not self.feasible:
+            return
+        self.reference[rows] = np.clip(raw, lo, hi)
+        dref, ddref = self.reference_rate[rows], self.reference_acc[rows]
+        for mask, edge in ((outside_lo, lo), (outside_hi, hi)):
+            if mask.any():
+                d1, d2 = _derivatives(edge, self.ts)
+                dref[mask], ddref[mask] = d1[mask], d2[mask]
+        self.reference_rate[rows], self.reference_acc[rows] = dref, ddref

@@ -1,0 +1,228 @@
+"""``MRDamperForceTracking-v0`` as a native vector env: one NumPy-batched plant for ``num_envs`` dampers.
+
+``gymnasium.make_vec("MRDamperForceTracking-v0", num_envs=N)`` builds it (the registered
+``vector_entry_point``); it takes the single env's arguments (:class:`mr_env.env.MRDamperForceTrackingEnv`)
+and runs the same code on a batch (:mod:`mr_env.episode`, the plants), so row ``i`` after
+``reset(seed=s)`` is identical to a single env after ``reset(seed=s + i)`` given the same actions.
+
+Autoreset follows Gymnasium 1.x's default, ``AutoresetMode.NEXT_STEP``: the step after a row's episode
+ends resets that row and returns its first observation with reward 0 and ``terminated = truncated =
+False`` (its action is ignored). ``reset(options={"reset_mask": mask})`` resets only the rows in ``mask``.
+
+``infos`` holds arrays of the physical values at t_{k+1} (``reference``, ``force``, ``error``,
+``action_physical``, ``infeasible_fraction``), each with its ``_key`` mask, as Gymnasium's vector envs do.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from mr_env.env import OBS, OBS_BOUND, EnvConfig
+
+INFO_KEYS = ("reference", "force", "error", "action_physical", "infeasible_fraction")
+
+
+class MRDamperForceTrackingVectorEnv(VectorEnv):
+    """``num_envs`` MR-damper force-tracking envs in one NumPy batch (see the module docstring).
+
+    Args:
+        num_envs: batch size.
+        render_mode: not supported (None); render a single env instead.
+        **kwargs: the single env's arguments (plant, reference, disturbance, excitation, ts, ...).
+    """
+
+    metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
+
+    def __init__(self, num_envs: int = 1, render_mode: str | None = None, **kwargs: Any) -> None:
+        if int(num_envs) != num_envs or num_envs < 1:
+            raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
+        if render_mode is not None:
+            raise ValueError("the vector env does not render; use a single env with render_mode='rgb_array'")
+        kwargs.pop("max_episode_steps", None)  # the episode length is `duration`
+        self.num_envs = n = int(num_envs)
+        self.render_mode = None
+        self.config = cfg = EnvConfig(**kwargs)
+        self.ts, self.n_steps, self.obs_scales = cfg.ts, cfg.n_steps, cfg.obs_scales
+        self.plant = cfg.make_plant(n)
+        self.episode = cfg.make_episodes(self.plant, n)
+        self.single_action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
+        self.single_observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, shape=(len(OBS),), dtype=np.float32)
+        self.action_space = batch_space(self.single_action_space, n)
+        self.observation_space = batch_space(self.single_observation_space, n)
+        self._rngs = [seeding.np_random()[0] for _ in range(n)]
+        self._k = np.full(n, -1)
+        self._autoreset = np.zeros(n, dtype=bool)
+        self._prev = np.zeros(n)
+        self._force = np.zeros(n)
+        self._u = np.zeros(n)
+        self._obs = np.zeros((n, len(OBS)))
+        self._rows = np.arange(n)
+        self._true = np.ones(n, dtype=bool)
+        self._zeros_f = np.zeros(n)
+        self._no = np.zeros(n, dtype=bool)
+        self._lo, self._hi = float(self.plant.action_low), float(self.plant.action_high)
+
+    # the documented controller interface, as on the single env
+    @property
+    def action_low(self) -> float:
+        return self._lo
+
+    @property
+    def action_high(self) -> float:
+        return self._hi
+
+    @property
+    def action_unit(self) -> str:
+        return self.plant.action_unit
+
+    @property
+    def current_max(self) -> float | None:
+        return getattr(self.plant, "current_max", None)
+
+    @property
+    def linear_params(self):
+        return self.plant.linear_params
+
+    def physical_to_action(self, value):
+        return (value - 0.5 * (self._hi + self._lo)) / (0.5 * (self._hi - self._lo))
+
+    def action_to_physical(self, action):
+        return 0.5 * (self._hi + self._lo) + 0.5 * (self._hi - self._lo) * action
+
+    # ---- Gymnasium API ---------------------------------------------------------------------------
+    def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None):
+        n = self.num_envs
+        options = dict(options or {})
+        mask = options.pop("reset_mask", None)
+        if mask is None:
+            rows = self._rows
+        else:
+            mask = np.asarray(mask)
+            if mask.shape != (n,) or mask.dtype != np.bool_ or not mask.any():
+                raise ValueError(
+                    f"options['reset_mask'] must be a bool array of shape ({n},) with a True entry, got {mask!r}"
+                )
+            rows = np.flatnonzero(mask)
+        if seed is None:
+            seeds: list[int | None] = [None] * n
+        elif isinstance(seed, (int, np.integer)):
+            seeds = [int(seed) + i for i in range(n)]
+        else:
+            seeds = list(seed)
+            if len(seeds) != n:
+                raise ValueError(f"seed must be None, an int or a list of {n} seeds, got {len(seeds)} seeds")
+        for r in rows:
+            if seeds[r] is not None or seed is None:
+                self._rngs[r] = seeding.np_random(seeds[r])[0]
+        self._reset_rows(rows)
+        return self._observation(), self._infos()
+
+    def _reset_rows(self, rows: np.ndarray) -> None:
+        ep = self.episode
+        ep.draw(rows, self._rngs)
+        self.plant.reset(rows, None if ep.plant_scales is None else ep.plant_scales[rows])
+        self._force[rows] = self.plant.force[rows]
+        self._k[rows] = 0
+        self._prev[rows] = 0.0
+        self._u[rows] = 0.5 * (self._hi + self._lo)
+        self._autoreset[rows] = False
+
+    def step(self, actions: np.ndarray):
+        n = self.num_envs
+        if np.any(self._k < 0):
+            raise RuntimeError("call reset() before step()")
+        a = np.asarray(actions, dtype=float)
+        if a.shape not in ((n, 1), (n,)):
+            raise ValueError(
+                f"actions must have shape ({n}, 1) (normalised values in [-1, 1]), got {np.shape(actions)}"
+            )
+        a = a.reshape(n)
+        bad = ~np.isfinite(a)
+        if bad.any():
+            raise ValueError(
+                "actions must be finite (normalised values in [-1, 1]); "
+                f"NaN/inf in rows {np.flatnonzero(bad)[:10].tolist()}"
+            )
+        a = np.clip(a, -1.0, 1.0)
+        lo, hi = self._lo, self._hi
+        u = lo + 0.5 * (a + 1.0) * (hi - lo)
+        ep = self.episode
+        k = np.minimum(self._k, self.n_steps - 1)
+        k0 = int(k[0])
+        if np.all(k == k0):  # rows in step: plain column views, no gather
+            d, x0, v0, x1, v1 = ep.delta[:, k0], ep.x[:, k0], ep.v[:, k0], ep.x[:, k0 + 1], ep.v[:, k0 + 1]
+        else:
+            r = self._rows
+            d, x0, v0, x1, v1 = ep.delta[r, k], ep.x[r, k], ep.v[r, k], ep.x[r, k + 1], ep.v[r, k + 1]
+        force = self.plant.step(u, d, x0, v0, x1, v1)
+        self._force[:] = force
+        self._k += 1
+        reward = self._reward(a)
+        self._prev[:] = a
+        self._u[:] = u
+        truncated = self._k >= self.n_steps
+        done = self._autoreset
+        if done.any():
+            rows = np.flatnonzero(done)
+            self._reset_rows(rows)
+            reward[rows] = 0.0
+            truncated[rows] = False
+        self._autoreset = truncated.copy()
+        return self._observation(), reward, self._no.copy(), truncated, self._infos()
+
+    def _gather(self, arr: np.ndarray) -> np.ndarray:
+        k = self._k
+        k0 = int(k[0])
+        if np.all(k == k0):
+            return arr[:, k0]
+        return arr[self._rows, k]
+
+    def _reward(self, a: np.ndarray) -> np.ndarray:
+        e = (self._gather(self.episode.reference) - self._force) * self.config.inv_scales[0]
+        reward = -(e * e)
+        w = self.config.action_rate_weight
+        if w:
+            reward -= w * (a - self._prev) ** 2
+        return reward
+
+    def _measured(self) -> np.ndarray:
+        if self.config.force_noise_std:
+            return self._force + self._gather(self.episode.noise)
+        return self._force
+
+    def _observation(self) -> np.ndarray:
+        ep, obs = self.episode, self._obs
+        ref = self._gather(ep.reference)
+        fm = self._measured()
+        obs[:, OBS.REF] = ref
+        obs[:, OBS.REF_RATE] = self._gather(ep.reference_rate)
+        obs[:, OBS.REF_ACC] = self._gather(ep.reference_acc)
+        obs[:, OBS.FORCE] = fm
+        obs[:, OBS.ERROR] = ref - fm
+        obs[:, OBS.X] = self._gather(ep.x)
+        obs[:, OBS.V] = self._gather(ep.v)
+        obs[:, OBS.PREV_ACTION] = self._prev
+        obs *= self.config.inv_scales
+        np.clip(obs, -OBS_BOUND, OBS_BOUND, out=obs)
+        return obs.astype(np.float32)
+
+    def _infos(self) -> dict[str, Any]:
+        ref = self._gather(self.episode.reference)
+        values = {
+            "reference": ref,
+            "force": self._force.copy(),
+            "error": ref - self._force,
+            "action_physical": self._u.copy(),
+            "infeasible_fraction": self.episode.infeasible.copy(),
+        }
+        infos: dict[str, Any] = {}
+        for key in INFO_KEYS:
+            infos[key] = values[key]
+            infos["_" + key] = self._true
+        return infos
