@@ -128,7 +128,7 @@ class ObservationPolicy(ABC):
     def to_action(self, command: np.ndarray) -> np.ndarray:
         """Physical command(s) → normalised action, clipped to [-1, 1], float32."""
         a = (np.asarray(command, dtype=float) - self._mid) / self._half
-        return np.clip(a, -1.0, 1.0).astype(np.float32)
+        return np.minimum(np.maximum(a, -1.0), 1.0).astype(np.float32)  # (np.clip is slower on tiny arrays)
 
     # -- the protocol -------------------------------------------------------------------------------
     def predict(

@@ -131,18 +131,28 @@ class PidPolicy(ObservationPolicy):
             given = {k: (getattr(tuned, k) if v is None else float(v)) for k, v in given.items()}
         return cls(interface, PidGains(**given))
 
+    @property
+    def _limits(self) -> tuple[float, float]:
+        """Output limits of the PID (for the back-calculation anti-windup): the action range."""
+        return self.interface.action_low, self.interface.action_high
+
+    def _error(self, phys: np.ndarray) -> np.ndarray:
+        """The error the PID acts on (N): the tracking error e = F* - F."""
+        return phys[:, OBS.ERROR]
+
     def _reset_rows(self, phys: np.ndarray, state: np.ndarray, rows: np.ndarray) -> None:
         state[rows, 0:2] = 0.0
-        state[rows, 2] = phys[rows, OBS.ERROR]
+        state[rows, 2] = self._error(phys)[rows]
 
     def _command(self, phys: np.ndarray, state: np.ndarray, fresh: np.ndarray | None) -> np.ndarray:
         if fresh is not None:
             self._reset_rows(phys, state, fresh)
-        e = phys[:, OBS.ERROR]
+        e = self._error(phys)
         g = self.gains
         state[:, 1] = self._alpha * state[:, 1] + self._beta * (e - state[:, 2])
         v = g.kp * e + state[:, 0] + state[:, 1]
-        u = np.clip(v, self.interface.action_low, self.interface.action_high)
+        lo, hi = self._limits
+        u = np.clip(v, lo, hi)
         state[:, 0] += self._ki_ts * e + self._ts_tt * (u - v)
         state[:, 2] = e
         return u

@@ -74,7 +74,7 @@ class SlidingModeLaw:
         """``sign(s)`` or ``sat(s / φ)`` (dimensionless, in [-1, 1])."""
         if self.gains.switching == "sign":
             return np.sign(s)
-        return np.clip(s / self.gains.phi, -1.0, 1.0)
+        return np.minimum(np.maximum(s / self.gains.phi, -1.0), 1.0)
 
     def __call__(
         self,

@@ -381,16 +381,20 @@ class MRDamperForceTrackingEnv(gym.Env):
         if self.render_mode is None:
             gym.logger.warn("render() called without render_mode; pass render_mode='rgb_array' to gym.make")
             return None
-        from mr_env.rendering import TracePlot
+        from mr_env.rendering import FORCE_COLOURS, TracePlot
 
         if self._renderer is None:
             current_range = (0.0, self.current_max) if self.current_max else (self.action_low, self.action_high)
-            self._renderer = TracePlot(current_range=current_range, labels=("reference", "force", "raw reference"))
+            self._renderer = TracePlot(
+                current_range=current_range,
+                labels=("raw reference", "reference", "force"),
+                colours=(FORCE_COLOURS[2], FORCE_COLOURS[0], FORCE_COLOURS[1]),
+            )
         k = max(self._k, 0)
         k0 = max(0, k - int(round(self.render_window / self.ts)))
         sl = slice(k0, k + 1)
         unit = self.plant.action_unit
-        traces = [self._ref[sl], self._force_hist[sl], self._ref_raw[sl]]
+        traces = [self._ref_raw[sl], self._ref[sl], self._force_hist[sl]]
         actions = (
             np.concatenate([self._action_hist[k0:k], [self._action_physical]]) if k > k0 else self._action_hist[sl]
         )

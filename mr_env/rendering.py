@@ -273,8 +273,13 @@ class TracePlot:
         force_range: tuple[float, float] | None = None,
         current_range: tuple[float, float] = (0.0, 1.0),
         labels: Sequence[str] = ("reference", "force"),
+        colours: Sequence[Colour] | None = None,
     ) -> None:
         width, height = operator.index(width), operator.index(height)
+        #: colour of ``force_traces[i]`` (default :data:`FORCE_COLOURS`), cycled
+        self.colours: tuple[Colour, ...] = tuple(tuple(int(c) for c in col) for col in (colours or FORCE_COLOURS))
+        if not self.colours or any(len(c) != 3 or min(c) < 0 or max(c) > 255 for c in self.colours):
+            raise ValueError(f"colours must be RGB triples of integers in 0..255, got {colours!r}")
         if width < MIN_WIDTH or height < MIN_HEIGHT:
             raise ValueError(f"image size {width}x{height} is too small: at least {MIN_WIDTH}x{MIN_HEIGHT} px")
         self.width, self.height = width, height
@@ -341,7 +346,7 @@ class TracePlot:
         t_ticks, t_step = _ticks(t_lo, t_hi, self._n_ticks[0])
         t_cols = np.round(_to_px(t_ticks, t_lo, t_hi, pw)).astype(int)
         x_px = _to_px(t_arr, t_lo, t_hi, pw)
-        colours = [FORCE_COLOURS[i % len(FORCE_COLOURS)] for i in range(len(forces))]
+        colours = [self.colours[i % len(self.colours)] for i in range(len(forces))]
         panel_f = (self.force_box, f_lo / unit, f_hi / unit, self._n_ticks[1])
         self._panel(img, *panel_f, t_cols, x_px, [v / unit for v in forces], colours)
         panel_c = (self.current_box, *self.current_range, self._n_ticks[2])
@@ -428,7 +433,5 @@ class TracePlot:
         for i, name in enumerate(names):
             y = by0 + 2 * s + i * line_h
             mid = y + (GLYPH_H * s) // 2
-            _fill(
-                img, bx0 + 3 * s, mid - s + 1, bx0 + 3 * s + swatch, mid + s + 1, FORCE_COLOURS[i % len(FORCE_COLOURS)]
-            )
+            _fill(img, bx0 + 3 * s, mid - s + 1, bx0 + 3 * s + swatch, mid + s + 1, self.colours[i % len(self.colours)])
             _blit(img, text_mask(name, s), bx0 + 3 * s + swatch + 4 * s, y, TEXT_COLOUR)

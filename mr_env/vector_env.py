@@ -118,7 +118,7 @@ class MRDamperForceTrackingVectorEnv(VectorEnv):
             if len(seeds) != n:
                 raise ValueError(f"seed must be None, an int or a list of {n} seeds, got {len(seeds)} seeds")
         for r in rows:
-            if seeds[r] is not None or seed is None:
+            if seeds[r] is not None:  # seed None: the row's generator continues, as gym.Env.reset does
                 self._rngs[r] = seeding.np_random(seeds[r])[0]
         self._reset_rows(rows)
         return self._observation(), self._infos()
@@ -162,7 +162,7 @@ class MRDamperForceTrackingVectorEnv(VectorEnv):
             d, x0, v0, x1, v1 = ep.delta[r, k], ep.x[r, k], ep.v[r, k], ep.x[r, k + 1], ep.v[r, k + 1]
         force = self.plant.step(u, d, x0, v0, x1, v1)
         self._force[:] = force
-        self._k += 1
+        self._k = k + 1  # k is clamped: an autoresetting row (k = n_steps) must not index past the grid
         reward = self._reward(a)
         self._prev[:] = a
         self._u[:] = u

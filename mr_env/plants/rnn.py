@@ -470,20 +470,22 @@ class RNNStepper:
         self._y += self._bo
         return self._out
 
-    def get_state(self, out: np.ndarray) -> None:
-        """Copy the context state into ``out`` (n, state_dim), layers side by side."""
+    def get_state(self, out: np.ndarray, rows: slice | None = None) -> None:
+        """Copy the context state of ``rows`` (default all) into ``out`` (rows, state_dim), layers side by side."""
+        rows = slice(0, self.n) if rows is None else rows
         off = 0
         for ctx in self._ctx:
             h = ctx.shape[1]
-            out[:, off : off + h] = ctx[: self.n]
+            out[:, off : off + h] = ctx[rows]
             off += h
 
-    def set_state(self, state: np.ndarray) -> None:
-        """Load the context state from ``state`` (n, state_dim)."""
+    def set_state(self, state: np.ndarray, rows: slice | None = None) -> None:
+        """Load the context state of ``rows`` (default all) from ``state`` (rows, state_dim)."""
+        rows = slice(0, self.n) if rows is None else rows
         off = 0
         for ctx in self._ctx:
             h = ctx.shape[1]
-            ctx[: self.n] = state[:, off : off + h]
+            ctx[rows] = state[:, off : off + h]
             off += h
 
     def simulate(self, inputs: np.ndarray) -> np.ndarray:

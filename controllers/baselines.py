@@ -1,0 +1,122 @@
+"""Baselines beside the cascade controller, all on the coil current (``plant="hammerstein"`` or ``"rig"``).
+
+* :class:`InverseOnlyPolicy` — open-loop feedforward: the force the linear block needs to output F*
+  exactly, ``u_ff = (F*'' + a1 F*' + a0 F*) / K``, mapped to a current by the inverse RNN. No feedback.
+* :class:`CurrentPidPolicy` — PID on the current. A damper's force grows with the current in the
+  direction of the piston velocity, so the loop acts on ``e · sign(ẋ)`` and adds the result to a bias
+  current; gains from the effective force gain ``k_f`` (N/A).
+* :class:`ConstantCurrentPolicy` — the passive damper at a fixed current (0 A: "passive-off", I_max:
+  "passive-on").
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from controllers.base import ObservationPolicy
+from controllers.cascade import RnnBank, _model, current_interface
+from controllers.pid import PidGains, PidPolicy
+from mr_env.env import OBS
+from mr_env.plants.rnn import RNNModel
+
+
+class InverseOnlyPolicy(ObservationPolicy):
+    """Open-loop inverse-model feedforward (see the module docstring). State: the inverse RNN's context.
+
+    Args:
+        env: a current-driven env; inverse: the inverse model (or a shipped name / path).
+    """
+
+    def __init__(self, env: Any, inverse: RNNModel | str | Path = "inverse") -> None:
+        interface, self.current_max = current_interface(env)
+        super().__init__(interface)
+        p = interface.linear_params
+        self._a0, self._a1, self._K = float(p.a0), float(p.a1), float(p.gain)
+        self.inverse = RnnBank(_model(inverse, interface.ts, "inverse"))
+        self.state_dim = self.inverse.state_dim
+
+    @classmethod
+    def from_env(cls, env: Any, inverse: RNNModel | str | Path = "inverse") -> InverseOnlyPolicy:
+        return cls(env, inverse)
+
+    def _reset_rows(self, phys: np.ndarray, state: np.ndarray, rows: np.ndarray) -> None:
+        state[rows] = 0.0
+
+    def _command(self, phys: np.ndarray, state: np.ndarray, fresh: np.ndarray | None) -> np.ndarray:
+        if fresh is not None:
+            self._reset_rows(phys, state, fresh)
+        u_ff = (phys[:, OBS.REF_ACC] + self._a1 * phys[:, OBS.REF_RATE] + self._a0 * phys[:, OBS.REF]) / self._K
+
+        def fill(inp: np.ndarray) -> None:
+            inp[:, 0] = u_ff
+            inp[:, 1:] = phys[:, OBS.X : OBS.V + 1]
+
+        return np.minimum(np.maximum(self.inverse.step(state, fill), 0.0), self.current_max)
+
+
+#: Effective force gain of the RD-8041-1 around 0.131 m/s (N/A): F(1 A) - F(0 A) ≈ 1.2 kN.
+DEFAULT_FORCE_GAIN = 1200.0
+
+
+class CurrentPidPolicy(PidPolicy):
+    """PID on the coil current acting on ``e · sign(ẋ)`` around a bias current (A).
+
+    Gains default to an integral-dominant tuning on the effective gain ``force_gain`` k_f (N/A): with the
+    damper as ``k_f G(s)``, ``ki = omega_c / k_f`` puts the integral loop's crossover at ``omega_c`` (rad/s),
+    well below G(s)'s 761 rad/s; ``kp = 0.2 / k_f``; no derivative (the measured force is not smooth).
+    """
+
+    def __init__(self, env: Any, gains: PidGains, bias: float) -> None:
+        interface, self.current_max = current_interface(env)
+        super().__init__(interface, gains)
+        self.bias = float(bias)
+        self._half_range = 0.5 * self.current_max
+
+    @classmethod
+    def from_env(
+        cls, env: Any, force_gain: float = DEFAULT_FORCE_GAIN, omega_c: float = 300.0, bias: float | None = None
+    ) -> CurrentPidPolicy:
+        """Build from a current-driven env; ``bias`` defaults to I_max / 2 (A)."""
+        _, current_max = current_interface(env)
+        if not (np.isfinite(force_gain) and force_gain > 0 and np.isfinite(omega_c) and omega_c > 0):
+            raise ValueError(f"force_gain (N/A) and omega_c (rad/s) must be positive, got {force_gain!r}, {omega_c!r}")
+        b = 0.5 * current_max if bias is None else float(bias)
+        # the PID's output is the current offset from the bias, limited to [-bias, I_max - bias]
+        gains = PidGains(kp=0.2 / force_gain, ki=omega_c / force_gain, kd=0.0, tf=1e-3, tt=1e-3)
+        return cls(env, gains, b)
+
+    def _error(self, phys: np.ndarray) -> np.ndarray:
+        return phys[:, OBS.ERROR] * np.sign(phys[:, OBS.V])
+
+    def _command(self, phys: np.ndarray, state: np.ndarray, fresh: np.ndarray | None) -> np.ndarray:
+        return self.bias + super()._command(phys, state, fresh)
+
+    @property
+    def _limits(self) -> tuple[float, float]:
+        return -self.bias, self.current_max - self.bias
+
+
+class ConstantCurrentPolicy(ObservationPolicy):
+    """A passive damper: the same current (A) at every step (no state)."""
+
+    state_dim = 0
+
+    def __init__(self, env: Any, current: float) -> None:
+        interface, current_max = current_interface(env)
+        super().__init__(interface)
+        if not (0.0 <= float(current) <= current_max):
+            raise ValueError(f"current must lie in [0, I_max = {current_max:g}] A, got {current!r}")
+        self.current = float(current)
+
+    @classmethod
+    def from_env(cls, env: Any, current: float = 0.0) -> ConstantCurrentPolicy:
+        return cls(env, current)
+
+    def _reset_rows(self, phys: np.ndarray, state: np.ndarray, rows: np.ndarray) -> None:
+        pass
+
+    def _command(self, phys: np.ndarray, state: np.ndarray, fresh: np.ndarray | None) -> np.ndarray:
+        return np.full(phys.shape[0], self.current)
