@@ -1,7 +1,12 @@
-"""Env step throughput of MRDamperForceTracking-v0 beside Gymnasium's Pendulum-v1, in the same run.
+"""Throughput of MRDamperForceTracking-v0 beside Gymnasium's references, all measured in the same run.
 
-Prints µs/step for each env (median of repeats, through ``gymnasium.make`` so both carry the same
-wrappers) and the ratio ours / Pendulum (below 1 means faster). Writes JSON with ``--json``.
+* single env (default Hammerstein plant, and the linear block) vs ``Pendulum-v1``: µs per ``env.step``
+  through ``gymnasium.make`` (same wrappers), median of repeats; target ratio ≤ 1;
+* native vector env at N = 1024 vs Gymnasium's ``CartPoleVectorEnv`` at N = 1024: env-steps/s of
+  stepping within episodes (target ours ≥ 0.5 × CartPole), and separately the time of one reset of all
+  rows (each row's signals and reachable band are drawn for the whole episode at reset);
+* the cascade controller's compute per step (``predict`` on one observation, and per row on a batch of
+  1024): the 10 kHz loop leaves 100 µs.
 
     python benchmarks/throughput.py --steps 20000 --repeats 5 --json results/throughput.json
 """
@@ -45,28 +50,101 @@ def time_env(env_id: str, steps: int, repeats: int, **kwargs) -> float:
     return float(np.median(runs))
 
 
+def time_vector(make, steps: int, repeats: int) -> float:
+    """Median env-steps/s of a vector env over ``repeats`` runs of ``steps`` batched steps (autoresets in)."""
+    venv = make()
+    n = venv.num_envs
+    actions = np.zeros(venv.action_space.shape, dtype=venv.action_space.dtype)
+    venv.reset(seed=0)
+    venv.step(actions)  # warm-up
+    runs = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            venv.step(actions)
+        runs.append(steps * n / (time.perf_counter() - t0))
+    venv.close()
+    return float(np.median(runs))
+
+
+def time_policy(n: int, steps: int, repeats: int) -> float:
+    """Median µs per ``CascadePolicy.predict`` call divided by the batch size ``n``."""
+    from controllers.cascade import CascadePolicy
+
+    venv = gym.make_vec(mr_env.ENV_ID, num_envs=n)
+    policy = CascadePolicy.from_env(venv)
+    obs, _ = venv.reset(seed=0)
+    obs = obs[0] if n == 1 else obs
+    action, state = policy.predict(obs, None, np.ones(n, dtype=bool))
+    start = np.zeros(n, dtype=bool)
+    runs = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            action, state = policy.predict(obs, state, start)
+        runs.append((time.perf_counter() - t0) / steps / n * 1e6)
+    return float(np.median(runs))
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--steps", type=int, default=20000, help="steps per repeat (default 20000)")
     parser.add_argument("--repeats", type=int, default=5, help="repeats; the median is reported (default 5)")
+    parser.add_argument("--num-envs", type=int, default=1024, help="vector env batch size (default 1024)")
     parser.add_argument("--json", type=Path, help="write the figures to this JSON file")
     args = parser.parse_args(argv)
 
-    pendulum = time_env("Pendulum-v1", args.steps, args.repeats)
-    ours = time_env(mr_env.ENV_ID, args.steps, args.repeats, plant="linear", reference="sine", disturbance="paper")
+    parser_steps = args.steps
+    pendulum = time_env("Pendulum-v1", parser_steps, args.repeats)
+    ours = time_env(mr_env.ENV_ID, parser_steps, args.repeats)
+    linear = time_env(mr_env.ENV_ID, parser_steps, args.repeats, plant="linear", reference="sine", disturbance="paper")
+    from gymnasium.envs.classic_control.cartpole import CartPoleVectorEnv
+
+    vec_steps = max(200, parser_steps // 20)
+    cartpole = time_vector(lambda: CartPoleVectorEnv(num_envs=args.num_envs), vec_steps, args.repeats)
+    vector = time_vector(lambda: gym.make_vec(mr_env.ENV_ID, num_envs=args.num_envs), vec_steps, args.repeats)
+    venv = gym.make_vec(mr_env.ENV_ID, num_envs=args.num_envs)
+    venv.reset(seed=0)
+    t0 = time.perf_counter()
+    venv.reset(seed=1)
+    reset_s = time.perf_counter() - t0
+    cascade_1 = time_policy(1, max(1000, parser_steps // 4), args.repeats)
+    cascade_n = time_policy(args.num_envs, max(50, parser_steps // 200), args.repeats)
     result = {
         "pendulum_us_per_step": pendulum,
-        "mrdamper_linear_us_per_step": ours,
-        "ratio_mrdamper_over_pendulum": ours / pendulum,
+        "mrdamper_hammerstein_us_per_step": ours,
+        "mrdamper_linear_us_per_step": linear,
+        "ratio_hammerstein_over_pendulum": ours / pendulum,
+        "ratio_linear_over_pendulum": linear / pendulum,
+        "num_envs": args.num_envs,
+        "cartpole_vector_steps_per_s": cartpole,
+        "mrdamper_vector_steps_per_s": vector,
+        "ratio_vector_over_cartpole": vector / cartpole,
+        "vector_reset_all_rows_s": reset_s,
+        "episode_steps": int(venv.n_steps),
+        "cascade_us_per_step_single": cascade_1,
+        "cascade_us_per_step_per_row_batched": cascade_n,
         "steps": args.steps,
         "repeats": args.repeats,
         "python": platform.python_version(),
         "machine": platform.machine(),
     }
-    print(f"{'env':<40} {'µs/step':>10}")
-    print(f"{'Pendulum-v1':<40} {pendulum:>10.2f}")
-    print(f"{mr_env.ENV_ID + ' (linear, sine, δ)':<40} {ours:>10.2f}")
-    print(f"ratio MRDamper / Pendulum: {ours / pendulum:.2f}")
+    print(f"{'single env':<48} {'µs/step':>10}")
+    print(f"{'Pendulum-v1':<48} {pendulum:>10.2f}")
+    print(f"{mr_env.ENV_ID + ' (hammerstein, default)':<48} {ours:>10.2f}   ratio {ours / pendulum:.2f} (target <= 1)")
+    print(f"{mr_env.ENV_ID + ' (linear, sine, δ)':<48} {linear:>10.2f}   ratio {linear / pendulum:.2f}")
+    print(f"\n{'vector env, N = ' + str(args.num_envs):<48} {'steps/s':>10}")
+    print(f"{'CartPoleVectorEnv':<48} {cartpole:>10.3g}")
+    print(
+        f"{mr_env.ENV_ID + ' (native vector, autoresets in)':<48} {vector:>10.3g}   "
+        f"ratio {vector / cartpole:.2f} (target >= 0.5)"
+    )
+    print(f"reset of all {args.num_envs} rows: {reset_s:.2f} s (once per episode of {venv.n_steps} steps)")
+    print(
+        f"\ncascade policy: {cascade_1:.1f} µs/step (one observation), "
+        f"{cascade_n:.2f} µs/step per row at N = {args.num_envs}"
+    )
+    print("(the 10 kHz loop leaves 100 µs per step)")
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(result, indent=2))

@@ -95,9 +95,10 @@ class EpisodeSignals:
         self.feasible = bool(feasible) and self.has_band and not self.reachable
         self.components = [self._per_row(c) for c in (reference, disturbance, excitation)]
         self._shared: dict[int, tuple[np.ndarray, ...]] = {}
-        shape = (n, t.size)
         for name in SERIES:
-            setattr(self, name, np.zeros(shape))
+            # Stored time-major, exposed as (n, T + 1) views: a vector-env step reads one contiguous row
+            # of n values per signal instead of n values a whole episode apart (cache misses).
+            setattr(self, name, np.zeros((t.size, n)).T)
         self.scales = np.ones((n, 2))
         self.infeasible = np.zeros(n)
         self.hidden_current = np.zeros((n, t.size - 1)) if self.reachable else None
@@ -129,34 +130,51 @@ class EpisodeSignals:
         """Draw new episodes for ``rows`` (int indices), row ``r`` from ``rngs[r]``."""
         rows = np.asarray(rows, dtype=int)
         refs, dists, excs = self.components
-        for r in rows:
+        m = rows.size
+        noise = np.zeros((m, self.t.size)) if self.force_noise_std else None
+        for j, r in enumerate(rows):
             rng = rngs[r]
             for comp in (refs[r], dists[r], excs[r]):
                 comp.reset(rng)
             if self.variation.is_random or not self.variation.is_identity:
                 self.scales[r] = self.variation.draw(rng)
-            if self.force_noise_std:
-                self.noise[r] = self.force_noise_std * rng.standard_normal(self.t.size)
-            if not self.reachable:
-                self.reference_raw[r], self.reference_rate[r], self.reference_acc[r] = self._evaluate(
-                    refs[r], "reference"
-                )
-            else:
-                self.hidden_current[r] = refs[r].current(self.t[:-1], self.current_max)
-            self.delta[r] = self._evaluate(dists[r], "disturbance")[0]
-            self.x[r], self.v[r] = self._evaluate(excs[r], "excitation")[:2]
+            if noise is not None:
+                noise[j] = self.force_noise_std * rng.standard_normal(self.t.size)
+        if noise is not None:
+            self.noise[rows] = noise
+        if self.reachable:
+            self.hidden_current[rows] = np.stack([refs[r].current(self.t[:-1], self.current_max) for r in rows])
+        else:
+            ref = self._rows_of(refs, rows, "reference")
+            self.reference_raw[rows], self.reference_rate[rows], self.reference_acc[rows] = ref[0], ref[1], ref[2]
+        self.delta[rows] = self._rows_of(dists, rows, "disturbance")[0]
+        self.x[rows], self.v[rows] = self._rows_of(excs, rows, "excitation")[:2]
         self.reference[rows] = self.reference_raw[rows]
         self.band_low[rows], self.band_high[rows] = -np.inf, np.inf
         self.infeasible[rows] = 0.0
         if self.has_band:
-            self._bound(rows)
+            # one band for every row when nothing in it differs between rows (deterministic δ and motion)
+            shared = not (
+                self.reachable
+                or self.variation.is_random
+                or any(getattr(c[0], "random", True) for c in (dists, excs))
+            )
+            self._bound(rows, shared)
+
+    def _rows_of(self, comps: list[Any], rows: np.ndarray, what: str) -> list[np.ndarray]:
+        """The component outputs for ``rows``: (m, T + 1) arrays, or (T + 1,) for a shared deterministic one."""
+        if not getattr(comps[rows[0]], "random", True):
+            return list(self._evaluate(comps[rows[0]], what))
+        outs = [self._evaluate(comps[r], what) for r in rows]
+        return [np.stack([o[i] for o in outs]) for i in range(len(outs[0]))]
 
     @property
     def plant_scales(self) -> np.ndarray | None:
         """Scales to hand the plant at reset, or None for the nominal plant."""
         return None if self.variation.is_identity else self.scales
 
-    def _bound(self, rows: np.ndarray) -> None:
+    def _bound(self, rows: np.ndarray, shared: bool = False) -> None:
+        all_rows, rows = rows, (rows[:1] if shared else rows)
         m, T = rows.size, self.t.size - 1
         levels = [0.0, self.current_max]
         cols = [np.full((T, m), c) for c in levels]
@@ -169,6 +187,11 @@ class EpisodeSignals:
         force = self.plant.response(current, tile(self.x), tile(self.v), tile(self.delta)[:T], scales).T
         f0, f1 = force[:m], force[m : 2 * m]
         lo, hi = np.minimum(f0, f1), np.maximum(f0, f1)
+        edges = [(lo, *_derivatives(lo, self.ts)), (hi, *_derivatives(hi, self.ts))] if self.feasible else []
+        if shared:  # same band for every row; the references may still differ
+            rows = all_rows
+            lo, hi = (np.broadcast_to(a, (rows.size, a.shape[1])) for a in (lo, hi))
+            edges = [tuple(np.broadcast_to(a, (rows.size, a.shape[1])) for a in e) for e in edges]
         self.band_low[rows], self.band_high[rows] = lo, hi
         if self.reachable:
             ref = force[2 * m :]
@@ -182,8 +205,7 @@ class EpisodeSignals:
             return
         self.reference[rows] = np.clip(raw, lo, hi)
         dref, ddref = self.reference_rate[rows], self.reference_acc[rows]
-        for mask, edge in ((outside_lo, lo), (outside_hi, hi)):
+        for mask, (_, d1, d2) in zip((outside_lo, outside_hi), edges, strict=True):
             if mask.any():
-                d1, d2 = _derivatives(edge, self.ts)
                 dref[mask], ddref[mask] = d1[mask], d2[mask]
         self.reference_rate[rows], self.reference_acc[rows] = dref, ddref
