@@ -1,0 +1,202 @@
+"""Cascade controller (ESO-SMC + inverse RNN), current-driven baselines and ``mrdamper evaluate``."""
+
+from __future__ import annotations
+
+import json
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import mr_env  # noqa: F401  (registers the env)
+from controllers.baselines import ConstantCurrentPolicy, CurrentPidPolicy, InverseOnlyPolicy
+from controllers.cascade import CascadePolicy
+from mr_env.cli import main
+
+ENV_ID = "MRDamperForceTracking-v0"
+
+
+def _env(duration: float = 0.3, **kwargs):
+    return gym.make(ENV_ID, duration=duration, **kwargs)
+
+
+def _rollout(env, policy, seed: int = 0):
+    """One episode with ``policy``; returns (t, errors, actions, states)."""
+    obs, _ = env.reset(seed=seed)
+    ts = env.unwrapped.ts
+    state, start = None, np.ones(1, dtype=bool)
+    errors, actions, states = [], [], []
+    done = False
+    k = 0
+    while not done:
+        action, state = policy.predict(obs, state=state, episode_start=start, deterministic=True)
+        start = np.zeros(1, dtype=bool)
+        obs, _, term, trunc, info = env.step(action)
+        errors.append(float(info["error"]))
+        actions.append(np.asarray(action).copy())
+        states.append(np.array(state, copy=True))
+        done = term or trunc
+        k += 1
+    t = ts * np.arange(1, k + 1)
+    return t, np.array(errors), np.array(actions), np.array(states)
+
+
+def _rmse(env, policy, settle: float = 0.1) -> float:
+    t, e, _, _ = _rollout(env, policy)
+    return float(np.sqrt(np.mean(e[t > settle] ** 2)))
+
+
+@pytest.fixture(scope="module")
+def env():
+    e = _env(0.3)
+    yield e
+    e.close()
+
+
+# ---- CascadePolicy -------------------------------------------------------------------------------
+def test_cascade_predict_shapes(env):
+    policy = CascadePolicy.from_env(env)
+    obs, _ = env.reset(seed=0)
+    assert obs.shape == (8,)
+    action, state = policy.predict(obs, state=None, episode_start=np.ones(1, dtype=bool))
+    assert action.dtype == np.float32 and action.shape == (1,)
+    assert state.shape == (1, policy.state_dim)
+    batch = np.stack([obs] * 3)
+    action_b, state_b = policy.predict(batch, state=None, episode_start=np.ones(3, dtype=bool))
+    assert action_b.shape == (3, 1) and state_b.shape == (3, policy.state_dim)
+    assert np.all(np.abs(action_b) <= 1.0)
+
+
+def test_cascade_batch_matches_single():
+    envs = [_env(0.1) for _ in range(2)]
+    policy = CascadePolicy.from_env(envs[0])
+    obs = [e.reset(seed=s)[0] for s, e in enumerate(envs)]
+    states = [None, None]
+    state_b, start = None, np.ones(2, dtype=bool)
+    for _ in range(50):
+        singles = []
+        for j in range(2):
+            a, states[j] = policy.predict(obs[j], state=states[j], episode_start=start[:1], deterministic=True)
+            singles.append(a)
+        action_b, state_b = policy.predict(np.stack(obs), state=state_b, episode_start=start, deterministic=True)
+        start = np.zeros(2, dtype=bool)
+        np.testing.assert_allclose(action_b[:, 0], np.concatenate(singles), rtol=0, atol=1e-9)
+        obs = [e.step(singles[j])[0] for j, e in enumerate(envs)]
+    for e in envs:
+        e.close()
+
+
+def test_cascade_rejects_linear_plant():
+    e = _env(0.1, plant="linear")
+    with pytest.raises(ValueError, match="current"):
+        CascadePolicy.from_env(e)
+    e.close()
+
+
+def test_cascade_rejects_model_at_other_sample_time(env):
+    with pytest.raises(ValueError, match=r"ts = "):
+        CascadePolicy.from_env(env, forward="forward-utfsm")
+
+
+def test_cascade_rejects_nan_observation(env):
+    policy = CascadePolicy.from_env(env)
+    obs, _ = env.reset(seed=0)
+    obs = obs.copy()
+    obs[0] = np.nan
+    with pytest.raises(ValueError, match="NaN"):
+        policy.predict(obs, state=None, episode_start=np.ones(1, dtype=bool))
+
+
+def test_cascade_tracks_better_than_baselines(env):
+    rmse = {
+        "cascade": _rmse(env, CascadePolicy.from_env(env)),
+        "passive-off": _rmse(env, ConstantCurrentPolicy.from_env(env, 0.0)),
+        "passive-on": _rmse(env, ConstantCurrentPolicy.from_env(env, env.unwrapped.current_max)),
+        "inverse": _rmse(env, InverseOnlyPolicy.from_env(env)),
+    }
+    print("RMSE after 0.1 s (N):", {k: round(v, 1) for k, v in rmse.items()})
+    for name in ("passive-off", "passive-on", "inverse"):
+        assert rmse["cascade"] < rmse[name], rmse
+
+
+def test_cascade_anti_windup(env):
+    policy = CascadePolicy.from_env(env)
+    _, _, actions, states = _rollout(env, policy)
+    assert np.all(np.isfinite(states))
+    assert np.all(np.abs(actions) <= 1.0)
+    z3 = np.abs(states[:, 0, 2])
+    assert z3.max() < 5000.0, z3.max()
+
+
+# ---- baselines -----------------------------------------------------------------------------------
+def test_constant_current_policy(env):
+    obs, _ = env.reset(seed=0)
+    i_max = env.unwrapped.current_max
+    for current, expected in ((0.0, -1.0), (i_max, 1.0), (0.5 * i_max, 0.0)):
+        action, _ = ConstantCurrentPolicy.from_env(env, current).predict(obs)
+        np.testing.assert_allclose(action, [expected], atol=1e-6)
+    for bad in (-0.1, i_max + 0.1):
+        with pytest.raises(ValueError, match="I_max"):
+            ConstantCurrentPolicy.from_env(env, bad)
+
+
+def test_current_pid_policy_clips(env):
+    policy = CurrentPidPolicy.from_env(env)
+    assert policy.bias == pytest.approx(0.5 * env.unwrapped.current_max)
+    _, e, actions, _ = _rollout(env, policy)
+    assert np.all(np.isfinite(e))
+    assert np.all(np.abs(actions) <= 1.0 + 1e-6)
+    with pytest.raises(ValueError, match="positive"):
+        CurrentPidPolicy.from_env(env, force_gain=-1.0)
+
+
+def test_inverse_only_policy_in_range(env):
+    _, e, actions, _ = _rollout(env, InverseOnlyPolicy.from_env(env))
+    assert np.all(np.isfinite(e))
+    assert np.all(np.abs(actions) <= 1.0 + 1e-6)
+
+
+# ---- mrdamper evaluate ---------------------------------------------------------------------------
+def test_evaluate_help(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["evaluate", "--help"])
+    assert exc.value.code == 0
+    out = capsys.readouterr().out
+    for opt in ("--policies", "--agent", "--plants", "--seeds", "--duration", "--settle", "--out", "--no-plots"):
+        assert opt in out
+
+
+def test_evaluate_tiny_run(tmp_path, capsys):
+    argv = ["evaluate", "--plants", "hammerstein", "--references", "sine", "--excitations", "sine-0.131"]
+    argv += ["--seeds", "1", "--duration", "0.05", "--settle", "0.01", "--policies", "cascade,passive-off"]
+    assert main([*argv, "--out", str(tmp_path), "--quiet"]) == 0
+    for name in ("results.md", "results.csv", "results.json"):
+        assert (tmp_path / name).stat().st_size > 0
+    assert len(list(tmp_path.glob("*.png"))) == 2
+    rows = json.loads((tmp_path / "results.json").read_text())["results"]
+    assert [r["policy"] for r in rows] == ["cascade", "passive-off"]
+    keys = ("return", "max_error", "rmse", "relative_rmse", "saturation", "infeasible", "policy_us")
+    for r in rows:
+        for key in keys:
+            assert key in r and key + "_std" in r
+            assert np.isfinite(r[key])
+    assert "cascade" in capsys.readouterr().out
+
+
+def test_evaluate_bad_policy(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["evaluate", "--policies", "foo"])
+    assert exc.value.code != 0
+    err = capsys.readouterr().err
+    assert "foo" in err and "cascade" in err
+
+
+@pytest.mark.parametrize(
+    ("spec", "needle"),
+    [("x", "NAME=ALGO:PATH"), ("sac=SAC:/nonexistent.zip", "/nonexistent.zip")],
+)
+def test_evaluate_bad_agent(spec, needle, tmp_path):
+    with pytest.raises(SystemExit) as exc:
+        main(["evaluate", "--agent", spec, "--out", str(tmp_path), "--quiet"])
+    assert exc.value.code not in (0, None)
+    assert needle in str(exc.value.code)
