@@ -21,3 +21,8 @@ def test_ci_runs_exactly_the_readme_test_command():
     test_cmd = next(c for c in _readme_commands() if "pytest" in c)
     ci = (ROOT / ".ci" / "run").read_text().splitlines()
     assert test_cmd in [ln.strip() for ln in ci]
+
+
+def test_readme_main_job_is_the_evaluation():
+    main = next(c for c in _readme_commands() if "mrdamper" in c)
+    assert "mrdamper evaluate" in main
