@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from controllers.base import ObservationPolicy
-from controllers.cascade import RnnBank, _model, current_interface
+from controllers.cascade import RnnBank, check_model, current_interface
 from controllers.pid import PidGains, PidPolicy
 from mr_env.env import OBS
 from mr_env.plants.rnn import RNNModel
@@ -35,7 +35,7 @@ class InverseOnlyPolicy(ObservationPolicy):
         super().__init__(interface)
         p = interface.linear_params
         self._a0, self._a1, self._K = float(p.a0), float(p.a1), float(p.gain)
-        self.inverse = RnnBank(_model(inverse, interface.ts, "inverse"))
+        self.inverse = RnnBank(check_model(inverse, interface.ts, "inverse"))
         self.state_dim = self.inverse.state_dim
 
     @classmethod
@@ -73,7 +73,6 @@ class CurrentPidPolicy(PidPolicy):
         interface, self.current_max = current_interface(env)
         super().__init__(interface, gains)
         self.bias = float(bias)
-        self._half_range = 0.5 * self.current_max
 
     @classmethod
     def from_env(

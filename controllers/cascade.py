@@ -59,7 +59,8 @@ def current_interface(env: Any) -> tuple[EnvInterface, float]:
     return interface, float(current_max)
 
 
-def _model(spec: RNNModel | str | Path, ts: float, kind: str) -> RNNModel:
+def check_model(spec: RNNModel | str | Path, ts: float, kind: str) -> RNNModel:
+    """A model (or shipped name / path) checked to be a 3-input ``kind`` model identified at ``ts`` (s)."""
     model = spec if isinstance(spec, RNNModel) else load_model(spec, ts=ts)
     if abs(model.ts - ts) > 1e-9 * ts:
         raise ValueError(f"{kind} model identified at ts = {model.ts:g} s, the env runs at {ts:g} s")
@@ -173,8 +174,8 @@ class CascadePolicy(ObservationPolicy):
             current_max,
             observer,
             law,
-            _model(inverse, interface.ts, "inverse"),
-            _model(forward, interface.ts, "forward"),
+            check_model(inverse, interface.ts, "inverse"),
+            check_model(forward, interface.ts, "forward"),
         )
 
     def _reset_rows(self, phys: np.ndarray, state: np.ndarray, rows: np.ndarray) -> None:

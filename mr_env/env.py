@@ -145,7 +145,46 @@ class EnvConfig:
         )
 
 
-class MRDamperForceTrackingEnv(gym.Env):
+class PlantActionMap:
+    """The documented controller interface of the single and the vector env, read from ``self.plant``:
+    the physical action range and unit, I_max, the linear block, and the affine action map."""
+
+    plant: Plant
+
+    @property
+    def action_low(self) -> float:
+        return self.plant.action_low
+
+    @property
+    def action_high(self) -> float:
+        return self.plant.action_high
+
+    @property
+    def action_unit(self) -> str:
+        return self.plant.action_unit
+
+    @property
+    def current_max(self) -> float | None:
+        """I_max (A) of a current-driven plant, None for the linear plant."""
+        return getattr(self.plant, "current_max", None)
+
+    @property
+    def linear_params(self):
+        """The linear block G(s) a model-based controller may assume (:class:`LinearBlockParams`)."""
+        return self.plant.linear_params
+
+    def action_to_physical(self, action: np.ndarray | float) -> np.ndarray | float:
+        """Normalised action in [-1, 1] → physical action (plant unit)."""
+        lo, hi = self.plant.action_low, self.plant.action_high
+        return 0.5 * (hi + lo) + 0.5 * (hi - lo) * action
+
+    def physical_to_action(self, value: np.ndarray | float) -> np.ndarray | float:
+        """Physical action (plant unit) → normalised action (not clipped)."""
+        lo, hi = self.plant.action_low, self.plant.action_high
+        return (value - 0.5 * (hi + lo)) / (0.5 * (hi - lo))
+
+
+class MRDamperForceTrackingEnv(PlantActionMap, gym.Env):
     r"""
     ## Description
 
@@ -299,39 +338,6 @@ class MRDamperForceTrackingEnv(gym.Env):
         self._row = np.zeros(1, dtype=int)
         self._renderer = None
         self._k = -1  # step() before reset() is an error
-
-    # ---- the physical <-> normalised action map (documented, used by controllers) ------------------
-    @property
-    def action_low(self) -> float:
-        return self.plant.action_low
-
-    @property
-    def action_high(self) -> float:
-        return self.plant.action_high
-
-    @property
-    def action_unit(self) -> str:
-        return self.plant.action_unit
-
-    @property
-    def current_max(self) -> float | None:
-        """I_max (A) of a current-driven plant, None for the linear plant."""
-        return getattr(self.plant, "current_max", None)
-
-    @property
-    def linear_params(self):
-        """The linear block G(s) a model-based controller may assume (:class:`LinearBlockParams`)."""
-        return self.plant.linear_params
-
-    def action_to_physical(self, action: np.ndarray | float) -> np.ndarray | float:
-        """Normalised action in [-1, 1] → physical action (plant unit)."""
-        lo, hi = self.plant.action_low, self.plant.action_high
-        return 0.5 * (hi + lo) + 0.5 * (hi - lo) * action
-
-    def physical_to_action(self, value: np.ndarray | float) -> np.ndarray | float:
-        """Physical action (plant unit) → normalised action (not clipped)."""
-        lo, hi = self.plant.action_low, self.plant.action_high
-        return (value - 0.5 * (hi + lo)) / (0.5 * (hi - lo))
 
     # ---- Gymnasium API ------------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):

@@ -155,9 +155,7 @@ class EpisodeSignals:
         if self.has_band:
             # one band for every row when nothing in it differs between rows (deterministic δ and motion)
             shared = not (
-                self.reachable
-                or self.variation.is_random
-                or any(getattr(c[0], "random", True) for c in (dists, excs))
+                self.reachable or self.variation.is_random or any(getattr(c[0], "random", True) for c in (dists, excs))
             )
             self._bound(rows, shared)
 

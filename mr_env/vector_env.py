@@ -23,12 +23,12 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from mr_env.env import OBS, OBS_BOUND, EnvConfig
+from mr_env.env import OBS, OBS_BOUND, EnvConfig, PlantActionMap
 
 INFO_KEYS = ("reference", "force", "error", "action_physical", "infeasible_fraction")
 
 
-class MRDamperForceTrackingVectorEnv(VectorEnv):
+class MRDamperForceTrackingVectorEnv(PlantActionMap, VectorEnv):
     """``num_envs`` MR-damper force-tracking envs in one NumPy batch (see the module docstring).
 
     Args:
@@ -68,33 +68,6 @@ class MRDamperForceTrackingVectorEnv(VectorEnv):
         self._no = np.zeros(n, dtype=bool)
         self._lo, self._hi = float(self.plant.action_low), float(self.plant.action_high)
 
-    # the documented controller interface, as on the single env
-    @property
-    def action_low(self) -> float:
-        return self._lo
-
-    @property
-    def action_high(self) -> float:
-        return self._hi
-
-    @property
-    def action_unit(self) -> str:
-        return self.plant.action_unit
-
-    @property
-    def current_max(self) -> float | None:
-        return getattr(self.plant, "current_max", None)
-
-    @property
-    def linear_params(self):
-        return self.plant.linear_params
-
-    def physical_to_action(self, value):
-        return (value - 0.5 * (self._hi + self._lo)) / (0.5 * (self._hi - self._lo))
-
-    def action_to_physical(self, action):
-        return 0.5 * (self._hi + self._lo) + 0.5 * (self._hi - self._lo) * action
-
     # ---- Gymnasium API ---------------------------------------------------------------------------
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None):
         n = self.num_envs
@@ -132,6 +105,7 @@ class MRDamperForceTrackingVectorEnv(VectorEnv):
         self._prev[rows] = 0.0
         self._u[rows] = 0.5 * (self._hi + self._lo)
         self._autoreset[rows] = False
+        self._at = self._index(self._k)
 
     def step(self, actions: np.ndarray):
         n = self.num_envs
@@ -153,16 +127,11 @@ class MRDamperForceTrackingVectorEnv(VectorEnv):
         lo, hi = self._lo, self._hi
         u = lo + 0.5 * (a + 1.0) * (hi - lo)
         ep = self.episode
-        k = np.minimum(self._k, self.n_steps - 1)
-        k0 = int(k[0])
-        if np.all(k == k0):  # rows in step: plain column views, no gather
-            d, x0, v0, x1, v1 = ep.delta[:, k0], ep.x[:, k0], ep.v[:, k0], ep.x[:, k0 + 1], ep.v[:, k0 + 1]
-        else:
-            r = self._rows
-            d, x0, v0, x1, v1 = ep.delta[r, k], ep.x[r, k], ep.v[r, k], ep.x[r, k + 1], ep.v[r, k + 1]
-        force = self.plant.step(u, d, x0, v0, x1, v1)
+        k = np.minimum(self._k, self.n_steps - 1)  # an autoresetting row (k = n_steps) must not index past the grid
+        i0, i1 = self._index(k), self._index(k + 1)
+        force = self.plant.step(u, ep.delta[i0], ep.x[i0], ep.v[i0], ep.x[i1], ep.v[i1])
         self._force[:] = force
-        self._k = k + 1  # k is clamped: an autoresetting row (k = n_steps) must not index past the grid
+        self._k, self._at = k + 1, i1
         reward = self._reward(a)
         self._prev[:] = a
         self._u[:] = u
@@ -176,12 +145,17 @@ class MRDamperForceTrackingVectorEnv(VectorEnv):
         self._autoreset = truncated.copy()
         return self._observation(), reward, self._no.copy(), truncated, self._infos()
 
-    def _gather(self, arr: np.ndarray) -> np.ndarray:
-        k = self._k
+    def _index(self, k: np.ndarray) -> tuple[Any, Any]:
+        """Index of every row's sample ``k`` into an (n, T + 1) episode array: a plain column while the rows
+        are in step (no gather), else one fancy index."""
         k0 = int(k[0])
         if np.all(k == k0):
-            return arr[:, k0]
-        return arr[self._rows, k]
+            return slice(None), k0
+        return self._rows, k
+
+    def _gather(self, arr: np.ndarray) -> np.ndarray:
+        """Every row's value of ``arr`` at its present sample (index computed once per step)."""
+        return arr[self._at]
 
     def _reward(self, a: np.ndarray) -> np.ndarray:
         e = (self._gather(self.episode.reference) - self._force) * self.config.inv_scales[0]

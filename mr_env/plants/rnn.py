@@ -559,7 +559,6 @@ class RNNModel:
         self.metadata: dict[str, Any] = dict(metadata or {})
         self.linear_block = dict(linear_block) if linear_block is not None else None
         self.source: str | None = None
-        self._prepare()
         self.reset(1)
 
     @property
@@ -572,37 +571,18 @@ class RNNModel:
         """Number of weights and biases."""
         return self.net.n_params
 
-    def _prepare(self) -> None:
-        layers, wo, bo = self.net.unpack(self.theta)
-        # Transposed copies so a batch step is (n, I) @ (I, H) without temporaries.
-        self._wt = [np.ascontiguousarray(w.T) for w, _, _ in layers]
-        self._ut = [np.ascontiguousarray(u.T) for _, u, _ in layers]
-        self._b = [b.copy() for _, _, b in layers]
-        self._wo = wo.copy()
-        self._bo = bo
-        self._in_scale = self.normalization.in_scale
-        self._in_offset = self.normalization.in_offset
-        self._out_scale = self.normalization.out_scale
-        self._out_offset = self.normalization.out_offset
-
     def set_theta(self, theta: np.ndarray) -> None:
         """Replace the parameters (same structure); resets the state."""
         theta = np.array(theta, dtype=float)
         self.net.unpack(theta)
         self.theta = theta
-        self._prepare()
         self.reset(self.n)
 
     # -- stepping ----------------------------------------------------------------------------------------
     def reset(self, n: int = 1) -> None:
-        """Reset ``n`` independent copies to the zero context state (buffers are preallocated here)."""
-        if int(n) != n or n < 1:
-            raise ValueError(f"batch size n must be a positive integer, got {n!r}")
-        self.n = int(n)
-        self._h = [np.zeros((self.n, s)) for s in self.hidden]
-        self._a = [np.zeros((self.n, s)) for s in self.hidden]
-        self._xn = np.zeros((self.n, len(self.inputs)))
-        self._y = np.zeros(self.n)
+        """Reset ``n`` independent copies to the zero context state (a fresh :class:`RNNStepper`)."""
+        self._stepper = RNNStepper(self, n)
+        self.n = self._stepper.n
 
     def step(self, inputs: np.ndarray) -> np.ndarray:
         """Advance all copies one sample; ``inputs`` (n, k) in the input units, returns the output (n,).
@@ -610,25 +590,11 @@ class RNNModel:
         The returned array is an internal buffer, overwritten by the next call (copy it to keep it).
         """
         x = np.asarray(inputs, dtype=float)
-        if x.shape != self._xn.shape:
-            if x.shape == (len(self.inputs),) and self.n == 1:
-                x = x[None, :]
-            else:
-                raise ValueError(f"inputs must have shape {self._xn.shape}, got {x.shape}")
-        xn = self._xn
-        np.multiply(x, self._in_scale, out=xn)
-        xn += self._in_offset
-        inp = xn
-        for wt, ut, b, h, a in zip(self._wt, self._ut, self._b, self._h, self._a, strict=True):
-            np.matmul(inp, wt, out=a)
-            a += h @ ut  # h still holds the previous sample's context
-            a += b
-            np.tanh(a, out=h)
-            inp = h
-        np.matmul(inp, self._wo, out=self._y)
-        self._y *= self._out_scale
-        self._y += self._bo * self._out_scale + self._out_offset
-        return self._y
+        shape = self._stepper.inputs.shape
+        if x.shape != shape and not (x.shape == shape[1:] and self.n == 1):
+            raise ValueError(f"inputs must have shape {shape}, got {x.shape}")
+        self._stepper.inputs[...] = x
+        return self._stepper.step()
 
     def simulate(self, inputs: np.ndarray) -> np.ndarray:
         """Run whole sequences from the zero state, offline; ``inputs`` (T, k) -> (T,), (T, n, k) -> (T, n).
