@@ -136,7 +136,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"\n{'vector env, N = ' + str(args.num_envs):<48} {'steps/s':>10}")
     print(f"{'CartPoleVectorEnv':<48} {cartpole:>10.3g}")
     print(
-        f"{mr_env.ENV_ID + ' (native vector, autoresets in)':<48} {vector:>10.3g}   "
+        f"{mr_env.ENV_ID + ' (native vector, within episodes)':<48} {vector:>10.3g}   "
         f"ratio {vector / cartpole:.2f} (target >= 0.5)"
     )
     print(f"reset of all {args.num_envs} rows: {reset_s:.2f} s (once per episode of {venv.n_steps} steps)")

@@ -26,10 +26,10 @@ Default gains
 -------------
 ``c = m = 2000 1/s``, ``omega_o = 5000 rad/s`` — slower than the linear-block tuning (6000, 20000; see
 :mod:`controllers.eso_smc`): between the current and the force sits the coil's lag (the rig's
-η = 190 1/s, learned by the forward RNN), which the sliding-mode law does not model; at 6000 1/s the loop
-chatters between 0 A and I_max. Sweep on the Hammerstein plant, sine reference made feasible, 0.131 m/s,
-paper δ (RMSE after 0.1 s, N): c = m = 500: 101; 1000: 87; **2000: 73**; 4000: 76 (ω_o = 5000);
-ω_o = 20000 is 1-6 N worse at every c.
+η = 190 1/s, learned by the forward RNN), which the sliding-mode law does not model; at 6000 1/s the
+loop chatters between 0 A and I_max. Sweep on the Hammerstein plant, sine reference made feasible,
+0.131 m/s, paper δ (RMSE after 0.1 s, N; ``python benchmarks/cascade.py``), ω_o = 5000 / 20000:
+c = m = 500: 101 / 138; 1000: 87 / 87; **2000: 73** / 78; 4000: 76 / 76; 6000: 75 / 76.
 """
 
 from __future__ import annotations

@@ -61,7 +61,8 @@ class MRDamperForceTrackingVectorEnv(PlantActionMap, VectorEnv):
         self._prev = np.zeros(n)
         self._force = np.zeros(n)
         self._u = np.zeros(n)
-        self._obs = np.zeros((n, len(OBS)))
+        self._obs = np.zeros((len(OBS), n))
+        self._inv_col = cfg.inv_scales[:, None].copy()
         self._rows = np.arange(n)
         self._true = np.ones(n, dtype=bool)
         self._zeros_f = np.zeros(n)
@@ -123,7 +124,7 @@ class MRDamperForceTrackingVectorEnv(PlantActionMap, VectorEnv):
                 "actions must be finite (normalised values in [-1, 1]); "
                 f"NaN/inf in rows {np.flatnonzero(bad)[:10].tolist()}"
             )
-        a = np.clip(a, -1.0, 1.0)
+        a = np.minimum(np.maximum(a, -1.0), 1.0)  # (np.clip is slower on these sizes)
         lo, hi = self._lo, self._hi
         u = lo + 0.5 * (a + 1.0) * (hi - lo)
         ep = self.episode
@@ -171,20 +172,21 @@ class MRDamperForceTrackingVectorEnv(PlantActionMap, VectorEnv):
         return self._force
 
     def _observation(self) -> np.ndarray:
+        # Built entry-major, (8, n): every write is one contiguous row; transposed on the float32 copy.
         ep, obs = self.episode, self._obs
         ref = self._gather(ep.reference)
         fm = self._measured()
-        obs[:, OBS.REF] = ref
-        obs[:, OBS.REF_RATE] = self._gather(ep.reference_rate)
-        obs[:, OBS.REF_ACC] = self._gather(ep.reference_acc)
-        obs[:, OBS.FORCE] = fm
-        obs[:, OBS.ERROR] = ref - fm
-        obs[:, OBS.X] = self._gather(ep.x)
-        obs[:, OBS.V] = self._gather(ep.v)
-        obs[:, OBS.PREV_ACTION] = self._prev
-        obs *= self.config.inv_scales
-        np.clip(obs, -OBS_BOUND, OBS_BOUND, out=obs)
-        return obs.astype(np.float32)
+        obs[OBS.REF] = ref
+        obs[OBS.REF_RATE] = self._gather(ep.reference_rate)
+        obs[OBS.REF_ACC] = self._gather(ep.reference_acc)
+        obs[OBS.FORCE] = fm
+        np.subtract(ref, fm, out=obs[OBS.ERROR])
+        obs[OBS.X] = self._gather(ep.x)
+        obs[OBS.V] = self._gather(ep.v)
+        obs[OBS.PREV_ACTION] = self._prev
+        obs *= self._inv_col
+        np.minimum(np.maximum(obs, -OBS_BOUND, out=obs), OBS_BOUND, out=obs)
+        return obs.T.astype(np.float32, order="C")
 
     def _infos(self) -> dict[str, Any]:
         ref = self._gather(self.episode.reference)

@@ -399,21 +399,22 @@ class RNNStepper:
     """Batched one-sample stepping of an :class:`RNNModel`, built for the env's and controllers' hot paths.
 
     Per hidden layer the normalisation, input, context and bias weights are fused into one matrix
-    ``M_l = [W_l diag(in_scale); U_l; b_l + W_l in_offset]`` applied to a buffer row ``[in_l, h_l, 1]``,
-    so a step is one GEMM and one ``tanh`` per layer, with no allocation. The context state ``h`` lives in
-    those buffers (:meth:`get_state`/:meth:`set_state` copy it to/from a caller's ``(n, state_dim)`` array,
-    e.g. a policy's SB3 state).
+    ``M_l = [W_l diag(in_scale), U_l, b_l + W_l in_offset]`` applied to a buffer column ``[in_l; h_l; 1]``,
+    so a step is one GEMM and one ``tanh`` per layer, with no allocation. Buffers are feature-major
+    (features × copies): every signal of the batch is one contiguous row, and the output layer is a sum of
+    ``H`` contiguous rows. The context state ``h`` lives in those buffers (:meth:`get_state`/:meth:`set_state`
+    copy it to/from a caller's ``(n, state_dim)`` array, e.g. a policy's SB3 state).
 
-    Rows are independent, and made as reproducible across batch sizes as BLAS allows: the buffers have at
-    least two rows (BLAS takes a different, differently-rounded path for a single row) and the output layer
-    is an elementwise product and row sum rather than a matrix-vector product. For the shipped forward
-    model (one layer, 14 fused inputs) a row then gives bitwise the same numbers at any batch size, which
-    makes a single env and row ``i`` of a vector env identical (``tests/test_vector_env.py``); a deeper
-    network (the inverse model) may differ in the last bits between batch sizes.
+    Copies are independent, and made as reproducible across batch sizes as BLAS allows: the buffers have
+    at least two columns (BLAS takes a different, differently-rounded matrix-vector path for one) and the
+    output layer is an elementwise product and sum rather than a matrix-vector product. For the shipped
+    forward model (one layer, 14 fused inputs) a copy then gives bitwise the same numbers at any batch
+    size, which makes a single env and row ``i`` of a vector env identical (``tests/test_vector_env.py``); a
+    deeper network (the inverse model) may differ in the last bits between batch sizes.
 
     Args:
         model: the identified network (physical units).
-        n: number of independent copies (rows).
+        n: number of independent copies.
     """
 
     def __init__(self, model: RNNModel, n: int) -> None:
@@ -421,71 +422,72 @@ class RNNStepper:
             raise ValueError(f"batch size n must be a positive integer, got {n!r}")
         self.model = model
         self.n = int(n)
-        rows = max(self.n, 2)
+        cols = max(self.n, 2)
         layers, wo, bo = model.net.unpack(model.theta)
         nz = model.normalization
         self.n_inputs = len(model.inputs)
-        self._mats, self._bufs, self._acts, self._ctx = [], [], [], []
+        self._plan = []  # (M, buffer, activation, context rows, next layer's input rows or None) per layer
+        bufs, acts, mats = [], [], []
         for li, (w, u, b) in enumerate(layers):
             if li == 0:
                 w, b = w * nz.in_scale[None, :], b + w @ nz.in_offset
             h, i = u.shape[0], w.shape[1]
-            self._mats.append(np.ascontiguousarray(np.vstack([w.T, u.T, b[None, :]])))
-            buf = np.zeros((rows, i + h + 1))
-            buf[:, -1] = 1.0
-            self._bufs.append(buf)
-            self._acts.append(np.zeros((rows, h)))
-            self._ctx.append(buf[:, i : i + h])
-        self._wo = wo * nz.out_scale
+            mats.append(np.ascontiguousarray(np.hstack([w, u, b[:, None]])))
+            buf = np.zeros((i + h + 1, cols))
+            buf[-1] = 1.0
+            bufs.append(buf)
+            acts.append(np.zeros((h, cols)))
+        self._ctx = [buf[m.shape[1] - 1 - a.shape[0] : -1] for buf, m, a in zip(bufs, mats, acts, strict=True)]
+        nxt = [bufs[li + 1][: a.shape[0]] for li, a in enumerate(acts[:-1])] + [None]
+        self._plan = list(zip(mats, bufs, acts, self._ctx, nxt, strict=True))
+        self._last = acts[-1]
+        self._wo = (wo * nz.out_scale)[:, None].copy()
         self._bo = bo * nz.out_scale + nz.out_offset
-        self._tmp = np.zeros((rows, model.hidden[-1]))
-        self._y = np.zeros(rows)
+        self._tmp = np.zeros_like(self._last)
+        self._y = np.zeros(cols)
         self._out = self._y[: self.n]
-        # (M, buffer, activation, context view, next layer's input view or None) per layer
-        nxt = [self._bufs[li + 1][:, : a.shape[1]] for li, a in enumerate(self._acts[:-1])] + [None]
-        self._plan = list(zip(self._mats, self._bufs, self._acts, self._ctx, nxt, strict=True))
-        self._last = self._acts[-1]
         #: writable view of the physical inputs of the next step, shape ``(n, k)`` (fill, then :meth:`step`)
-        self.inputs = self._bufs[0][: self.n, : self.n_inputs]
+        self.inputs = bufs[0][: self.n_inputs, : self.n].T
         self.state_dim = int(sum(model.hidden))
 
     def reset(self, rows: np.ndarray | slice = slice(None)) -> None:
-        """Zero the context state of ``rows`` (default all)."""
+        """Zero the context state of copies ``rows`` (default all)."""
         for ctx in self._ctx:
-            ctx[rows] = 0.0
+            ctx[:, rows] = 0.0
 
     def step(self) -> np.ndarray:
-        """Advance every row one sample on :attr:`inputs`; the output (n,) in the model's output unit.
+        """Advance every copy one sample on :attr:`inputs`; the output (n,) in the model's output unit.
 
         The returned array is an internal buffer, overwritten by the next call.
         """
         for m, buf, a, ctx, nxt in self._plan:
-            np.matmul(buf, m, out=a)
+            np.matmul(m, buf, out=a)
             np.tanh(a, out=a)
             ctx[...] = a
             if nxt is not None:
                 nxt[...] = a
         np.multiply(self._last, self._wo, out=self._tmp)
-        np.add.reduce(self._tmp, 1, None, self._y)
+        np.add.reduce(self._tmp, 0, None, self._y)
         self._y += self._bo
         return self._out
 
     def get_state(self, out: np.ndarray, rows: slice | None = None) -> None:
-        """Copy the context state of ``rows`` (default all) into ``out`` (rows, state_dim), layers side by side."""
+        """Copy the context state of copies ``rows`` (default all) into ``out`` (rows, state_dim), layers side
+        by side."""
         rows = slice(0, self.n) if rows is None else rows
         off = 0
         for ctx in self._ctx:
-            h = ctx.shape[1]
-            out[:, off : off + h] = ctx[rows]
+            h = ctx.shape[0]
+            out[:, off : off + h] = ctx[:, rows].T
             off += h
 
     def set_state(self, state: np.ndarray, rows: slice | None = None) -> None:
-        """Load the context state of ``rows`` (default all) from ``state`` (rows, state_dim)."""
+        """Load the context state of copies ``rows`` (default all) from ``state`` (rows, state_dim)."""
         rows = slice(0, self.n) if rows is None else rows
         off = 0
         for ctx in self._ctx:
-            h = ctx.shape[1]
-            ctx[rows] = state[:, off : off + h]
+            h = ctx.shape[0]
+            ctx[:, rows] = state[:, off : off + h].T
             off += h
 
     def simulate(self, inputs: np.ndarray) -> np.ndarray:
