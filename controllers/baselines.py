@@ -17,10 +17,9 @@ from typing import Any
 import numpy as np
 
 from controllers.base import ObservationPolicy
-from controllers.cascade import RnnBank, check_model, current_interface
+from controllers.cascade import Model, RnnBank, check_model, current_interface
 from controllers.pid import PidGains, PidPolicy
 from mr_env.env import OBS
-from mr_env.plants.rnn import RNNModel
 
 
 class InverseOnlyPolicy(ObservationPolicy):
@@ -30,16 +29,16 @@ class InverseOnlyPolicy(ObservationPolicy):
         env: a current-driven env; inverse: the inverse model (or a shipped name / path).
     """
 
-    def __init__(self, env: Any, inverse: RNNModel | str | Path = "inverse") -> None:
+    def __init__(self, env: Any, inverse: Model | str | Path = "inverse") -> None:
         interface, self.current_max = current_interface(env)
         super().__init__(interface)
         p = interface.linear_params
         self._a0, self._a1, self._K = float(p.a0), float(p.a1), float(p.gain)
-        self.inverse = RnnBank(check_model(inverse, interface.ts, "inverse"))
+        self.inverse = RnnBank(check_model(inverse, interface.ts, "inverse", self.current_max))
         self.state_dim = self.inverse.state_dim
 
     @classmethod
-    def from_env(cls, env: Any, inverse: RNNModel | str | Path = "inverse") -> InverseOnlyPolicy:
+    def from_env(cls, env: Any, inverse: Model | str | Path = "inverse") -> InverseOnlyPolicy:
         return cls(env, inverse)
 
     def _reset_rows(self, phys: np.ndarray, state: np.ndarray, rows: np.ndarray) -> None:

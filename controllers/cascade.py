@@ -19,14 +19,15 @@ Per sample ``t_k`` (paper Sec. III, Fig. 8):
 The lumped disturbance the ESO estimates thus holds δ(t), the forward model's error *and* the inverse
 model's error (inverse ∘ forward ≠ identity), which is the point of the paper's design.
 
-State per row (float64, SB3 ``state``): ``[ẑ1, ẑ2, ẑ3, u_sat, inverse context (20), forward contexts (2 × 10)]``.
-Inference is plain NumPy (:class:`mr_env.plants.rnn.RNNStepper`).
+State per row (float64, SB3 ``state``): ``[ẑ1, ẑ2, ẑ3, u_sat, inverse state, forward states (2 copies)]``.
+Inference is plain NumPy (each model's ``stepper``: :class:`mr_env.plants.gated.GatedStepper` for the
+default models, :class:`mr_env.plants.rnn.RNNStepper` for the paper's Elman networks).
 
 Default gains
 -------------
 ``c = m = 2000 1/s``, ``omega_o = 5000 rad/s`` — slower than the linear-block tuning (6000, 20000; see
 :mod:`controllers.eso_smc`): between the current and the force sits the coil's lag (the rig's
-η = 190 1/s, learned by the forward RNN), which the sliding-mode law does not model; at 6000 1/s the
+η = 190 1/s, an explicit block of the forward model), which the sliding-mode law does not model; at 6000 1/s the
 loop chatters between 0 A and I_max. Sweep on the Hammerstein plant, sine reference made feasible,
 0.131 m/s, paper δ (RMSE after 0.1 s, N; ``python benchmarks/cascade.py``), ω_o = 5000 / 20000:
 c = m = 500: 101 / 138; 1000: 87 / 87; **2000: 73** / 78; 4000: 76 / 76; 6000: 75 / 76.
@@ -44,7 +45,11 @@ from controllers.eso import ExtendedStateObserver
 from controllers.eso_smc import DEFAULT_EPS, DEFAULT_PHI
 from controllers.smc import SlidingModeGains, SlidingModeLaw
 from mr_env.env import OBS
-from mr_env.plants.rnn import RNNModel, RNNStepper, load_model
+from mr_env.plants.gated import GatedInverse, GatedModel
+from mr_env.plants.rnn import RNNModel, check_current_range, load_model
+
+#: The identified model types a controller can run (each has ``kind``, ``ts``, ``state_dim``, ``stepper(n)``).
+Model = RNNModel | GatedModel | GatedInverse
 
 
 def current_interface(env: Any) -> tuple[EnvInterface, float]:
@@ -59,13 +64,19 @@ def current_interface(env: Any) -> tuple[EnvInterface, float]:
     return interface, float(current_max)
 
 
-def check_model(spec: RNNModel | str | Path, ts: float, kind: str) -> RNNModel:
-    """A model (or shipped name / path) checked to be a 3-input ``kind`` model identified at ``ts`` (s)."""
-    model = spec if isinstance(spec, RNNModel) else load_model(spec, ts=ts)
+def check_model(spec: Model | str | Path, ts: float, kind: str, current_max: float | None = None) -> Model:
+    """A model (or shipped name / path) checked to be a 3-input ``kind`` model identified at ``ts`` (s) and,
+    if ``current_max`` is given, on currents covering [0, ``current_max``] A. A :class:`GatedInverse` is
+    returned clipping at ``current_max``."""
+    model = spec if isinstance(spec, (RNNModel, GatedModel, GatedInverse)) else load_model(spec, ts=ts)
     if abs(model.ts - ts) > 1e-9 * ts:
         raise ValueError(f"{kind} model identified at ts = {model.ts:g} s, the env runs at {ts:g} s")
     if model.kind != kind or len(model.inputs) != 3:
         raise ValueError(f"expected a {kind} model with 3 inputs, got {model!r}")
+    if current_max is not None:
+        check_current_range(model, current_max, f"{kind} model")
+        if isinstance(model, GatedInverse):
+            model = model.with_current_max(current_max)
     return model
 
 
@@ -83,18 +94,18 @@ class RnnBank:
         copies: independent copies per row (e.g. 2 forward models at 0 A and I_max).
     """
 
-    def __init__(self, model: RNNModel, copies: int = 1) -> None:
+    def __init__(self, model: Model, copies: int = 1) -> None:
         self.model = model
         self.copies = int(copies)
-        self.width = sum(model.hidden)
+        self.width = int(model.state_dim)
         self.state_dim = self.width * self.copies
-        self._steppers: dict[int, RNNStepper] = {}
+        self._steppers: dict[int, Any] = {}
 
-    def stepper(self, n: int) -> RNNStepper:
+    def stepper(self, n: int) -> Any:
         """The stepper for ``n`` rows × ``copies`` (rows of copy ``j`` are ``j*n .. (j+1)*n - 1``)."""
         st = self._steppers.get(n)
         if st is None:
-            st = self._steppers[n] = RNNStepper(self.model, n * self.copies)
+            st = self._steppers[n] = self.model.stepper(n * self.copies)
         return st
 
     def step(self, state: np.ndarray, fill: Any) -> np.ndarray:
@@ -132,8 +143,8 @@ class CascadePolicy(ObservationPolicy):
         current_max: float,
         observer: ExtendedStateObserver,
         law: SlidingModeLaw,
-        inverse: RNNModel,
-        forward: RNNModel,
+        inverse: Model,
+        forward: Model,
     ) -> None:
         super().__init__(interface)
         self.current_max = float(current_max)
@@ -148,8 +159,8 @@ class CascadePolicy(ObservationPolicy):
     def from_env(
         cls,
         env: Any,
-        inverse: RNNModel | str | Path = "inverse",
-        forward: RNNModel | str | Path = "forward",
+        inverse: Model | str | Path = "inverse",
+        forward: Model | str | Path = "forward",
         omega_o: float = CASCADE_OMEGA_O,
         c: float = CASCADE_C,
         eps: float = DEFAULT_EPS,
@@ -174,8 +185,8 @@ class CascadePolicy(ObservationPolicy):
             current_max,
             observer,
             law,
-            check_model(inverse, interface.ts, "inverse"),
-            check_model(forward, interface.ts, "forward"),
+            check_model(inverse, interface.ts, "inverse", current_max),
+            check_model(forward, interface.ts, "forward", current_max),
         )
 
     def _reset_rows(self, phys: np.ndarray, state: np.ndarray, rows: np.ndarray) -> None:

@@ -16,7 +16,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "evaluate": ("controllers.evaluate", "every controller (cascade, baselines, RL agents) on the same scenarios"),
     "table1": ("controllers.table1", "reproduce the paper's Table I on the linear block (ESO-SMC, PID)"),
     "generate-data": ("mr_env.identification.generate", "write the identification data set from the virtual rig"),
-    "identify": ("mr_env.identification.train", "identify forward/inverse RNN models from a data set"),
+    "identify": ("mr_env.identification.train", "identify forward/inverse models (gated or Elman) from a data set"),
     "report": ("mr_env.identification.report", "figures and metrics of an identified model (Figs. 2-5, 8, 10)"),
 }
 

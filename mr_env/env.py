@@ -196,8 +196,11 @@ class MRDamperForceTrackingEnv(PlantActionMap, gym.Env):
     excitation (the test machine, or the road); the controller only chooses the coil current. The plant is
     a pluggable component:
 
-    * ``plant="hammerstein"`` (default) — the identified model shipped with the package (forward RNN
-      3-10-1 identified on the virtual rig, then G(s)); the action is the coil current.
+    * ``plant="hammerstein"`` (default) — the identified model shipped with the package (the current-gated
+      hysteretic RNN with the coil lag in front, identified on the virtual rig over 0-2 A, then G(s):
+      :mod:`mr_env.plants.gated`; it stays inside the force envelope under switching currents and gives
+      0 N at rest); the action is the coil current. ``plant_kwargs={"model": "forward-elman"}`` runs the
+      paper's Elman network instead (0-1 A; not physically valid under switching currents).
     * ``plant="rig"`` — the virtual test rig itself (modified Bouc–Wen, RIG.md) as the plant: true model
       mismatch for every model-based controller; the action is the coil current.
     * ``plant="linear"`` — the paper's simulation study (Section IV): the action is the force command

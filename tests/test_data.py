@@ -337,7 +337,9 @@ def test_generation_is_seeded_and_batch_independent():
     from mr_env.identification.generate import generate_dataset, paper_protocol, varying_current_tests
 
     kw = dict(ts=1e-3, settle_cycles=0.25, velocities=(0.524,), noise_std=2.0, seed=3)
-    both = generate_dataset(cycles=0.5, varying_duration=0.6, currents=(0.0, 1.0), **kw)
+    both = generate_dataset(
+        cycles=0.5, varying_duration=0.6, currents=(0.0, 1.0), high_currents=(), controller_kinds=(), **kw
+    )
     const = paper_protocol(cycles=0.5, currents=(0.0, 1.0), **kw)
     varying = varying_current_tests(duration=0.6, **kw)
     assert [t.name for t in both] == [t.name for t in const + varying]
@@ -361,15 +363,50 @@ def test_generate_cli_writes_data_and_figures(tmp_path, capsys):
     out = tmp_path / "ds.csv"
     args = ["generate-data", "-o", str(out), "--ts", "1e-3", "--cycles", "1", "--settle-cycles", "0.5"]
     args += ["--velocities", "0.524,0.262", "--currents", "0,0.5,1", "--varying", "steps", "--varying-duration", "0.5"]
-    args += ["--figures", str(tmp_path / "figs"), "--quiet", "--seed", "7"]
+    args += ["--figures", str(tmp_path / "figs"), "--quiet", "--seed", "7", "--controller", "none"]
+    args += ["--high-currents", ""]
     assert main(args) == 0
     text = capsys.readouterr().out
-    assert "8 tests (6 constant-current, 2 varying)" in text
+    assert "8 tests (6 paper, 2 varying)" in text
     tests = read_dataset(out)
     assert len(tests) == 8 and tests[0].meta["seed"] == 7 and tests[0].meta["noise_std"] == 2.0
     figs = sorted(p.name for p in (tmp_path / "figs").iterdir())
     assert figs == ["fig4_characteristics_v0.262.png", "fig5_characteristics_v0.524.png"]
     assert json.loads(json.dumps(tests[0].meta))  # metadata stays JSON
+
+
+def test_controller_tests_cover_what_a_controller_commands():
+    """Bang-bang switching at every rate, levels, PRBS, chirps up to 2 A, under sines, road, slow motion,
+    bursts that stop, and rest; each test is the same whichever others are generated with it."""
+    from mr_env.identification.generate import CONTROLLER_KINDS, controller_tests, generate_dataset
+
+    kw = dict(ts=1e-4, duration=0.2, seed=5)
+    tests = controller_tests(motions=("sine0.131", "road0.1", "burst", "rest"), **kw)
+    names = {t.name for t in tests}
+    assert {"ctl_switch1_sine0.131_top1", "ctl_switch1_sine0.131_top2", "ctl_chirp_road0.1_top2"} <= names
+    assert {t.meta["family"] for t in tests} == {"controller"}
+    assert {t.name for t in tests if t.meta["motion"] == "rest"} == {
+        "ctl_switch100_rest_top1", "ctl_switch100_rest_top2", "ctl_levels_rest_top2"}  # fmt: skip
+    by = {t.name: t for t in tests}
+    for hold in (1, 10, 100, 1000):
+        cur = by[f"ctl_switch{hold}_sine0.131_top2"].current
+        assert set(np.unique(cur)) <= {0.0, 2.0}
+        changes = np.flatnonzero(np.diff(cur)) + 1
+        assert np.all(changes % hold == 0)
+    assert by["ctl_levels_road0.1_top2"].current.max() <= 2.0
+    assert np.abs(by["ctl_levels_rest_top2"].force).max() < 15.0  # at rest: load-cell noise only
+    burst = by["ctl_switch1000_burst_top2"]
+    assert np.abs(burst.x).max() <= 0.01 + 1e-12 and np.abs(burst.v).max() > 0.1
+    one = controller_tests(kinds=("prbs",), motions=("road0.1",), **kw)[0]
+    np.testing.assert_array_equal(one.current, by["ctl_prbs_road0.1_top2"].current)
+    np.testing.assert_allclose(one.force, by["ctl_prbs_road0.1_top2"].force, rtol=1e-9, atol=1e-6)
+    assert set(CONTROLLER_KINDS) == {t.meta["kind"] for t in tests}
+    mixed = generate_dataset(
+        ts=1e-3, cycles=0.5, velocities=(0.524,), currents=(0.0,), kinds=(), high_currents=(2.0,),
+        controller_kinds=("levels",), controller_motions=("rest",), controller_duration=0.1,
+    )  # fmt: skip
+    assert [t.meta["family"] for t in mixed] == ["paper", "high-current", "controller"]
+    assert mixed[1].current[0] == 2.0
 
 
 def test_generate_rejects_bad_arguments(tmp_path):
@@ -381,6 +418,12 @@ def test_generate_rejects_bad_arguments(tmp_path):
         paper_protocol(noise_std=-1.0, velocities=(0.524,), currents=(0.0,))
     with pytest.raises(ValueError, match="stroke"):
         paper_protocol(amplitude=0.05, velocities=(0.524,), currents=(0.0,))
+    from mr_env.identification.generate import controller_tests
+
+    with pytest.raises(ValueError, match="unknown controller-test kind"):
+        controller_tests(kinds=("sawtooth",))
+    with pytest.raises(ValueError, match="unknown controller-test motion"):
+        controller_tests(motions=("moon",), kinds=("prbs",))
 
 
 def test_plot_characteristics_needs_constant_tests(tmp_path):

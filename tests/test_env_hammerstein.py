@@ -203,16 +203,7 @@ def test_reachable_reference_is_the_response_to_the_hidden_current(current_max):
         ("hammerstein", 1.0),
         ("rig", 1.0),
         ("rig", 2.0),
-        pytest.param(
-            "hammerstein",
-            2.0,
-            marks=pytest.mark.xfail(
-                strict=True,
-                reason="known model defect: the network was identified on 0-1 A only; at I_max = 2 A its response to "
-                "the hidden current leaves the 0 A / 2 A band in 8.6 % of this episode's samples (over 1 s: "
-                "8-11 %, by up to ~2 kN after velocity reversals at 1.7-1.8 A); the rig: 0.3 %, < 50 N",
-            ),
-        ),
+        ("hammerstein", 2.0),
     ],
 )
 def test_reachable_reference_stays_near_the_band(plant, current_max):

@@ -98,7 +98,8 @@ def _parse(argv: list[str]) -> argparse.Namespace:
 def test_identify_cli_both_models(small_tests: list[DamperTest], tmp_path: Path, capsys) -> None:
     data = write_dataset(small_tests, tmp_path / "data.npz")
     out = tmp_path / "models"
-    args = _parse([str(data), "-o", str(out), "--model", "both", "--iterations", "2", "--window", "0.05",
+    args = _parse([str(data), "-o", str(out), "--model", "both", "--structure", "elman", "--iterations", "2",
+                   "--window", "0.05",
                    "--washout", "0.01", "--max-windows", "2", "--varying-windows", "2", "--quiet",
                    "--report", str(tmp_path / "report.json")])  # fmt: skip
     assert run(args) == 0
@@ -122,6 +123,30 @@ def test_identify_cli_both_models(small_tests: list[DamperTest], tmp_path: Path,
     assert (figs / "metrics.md").read_text().startswith("# Identification metrics")
 
 
+def test_identify_cli_gated_models(small_tests: list[DamperTest], tmp_path: Path, capsys) -> None:
+    """The default structure: the gated forward model and its matched inverse, then the inverse alone."""
+    from mr_env.plants.gated import GatedInverse, GatedModel
+
+    data = write_dataset(small_tests, tmp_path / "data.npz")
+    out = tmp_path / "models"
+    args = _parse([str(data), "-o", str(out), "--model", "both", "--kappa", "3000,8000", "--beta", "0.006,0.012",
+                   "--eta", "190", "--quiet", "--report", str(tmp_path / "report.json")])  # fmt: skip
+    assert run(args) == 0
+    fwd, inv = load_model(out / "forward.json"), load_model(out / "inverse.json")
+    assert isinstance(fwd, GatedModel) and isinstance(inv, GatedInverse)
+    assert fwd.eta == 190.0 and fwd.n_hidden == 4 and fwd.current_range == (0.0, 1.0)
+    assert fwd.metadata["validation"]["validation"]["overall"]["rmse"] < 100.0
+    assert set(json.loads((tmp_path / "report.json").read_text())) == {"forward", "inverse"}
+    assert "forward model, validation tests" in capsys.readouterr().out
+    again = _parse([str(data), "-o", str(tmp_path / "inv.json"), "--model", "inverse", "--forward",
+                    str(out / "forward.json"), "--quiet"])  # fmt: skip
+    assert run(again) == 0 and isinstance(load_model(tmp_path / "inv.json"), GatedInverse)
+    with pytest.raises(ValueError, match="needs --forward"):
+        run(_parse([str(data), "-o", str(tmp_path / "x.json"), "--model", "inverse", "--quiet"]))
+    with pytest.raises(ValueError, match="comma-separated numbers"):
+        run(_parse([str(data), "-o", str(tmp_path / "x.json"), "--kappa", "fast", "--quiet"]))
+
+
 def test_identify_cli_rejects_bad_input(tmp_path: Path) -> None:
     with pytest.raises(SystemExit):
         _parse(["x.npz", "-o", "m.json", "--hidden", "ten"])
@@ -131,7 +156,11 @@ def test_identify_cli_rejects_bad_input(tmp_path: Path) -> None:
         select_tests([DamperTest("a", [0, 1], [0, 0], [0, 0], [0, 0], [0, 0])], ["zzz*"])
 
 
-@pytest.mark.parametrize("name, kind", [("forward", "forward"), ("inverse", "inverse"), ("forward-utfsm", "forward")])
+@pytest.mark.parametrize(
+    "name, kind",
+    [("forward", "forward"), ("inverse", "inverse"), ("forward-elman", "forward"), ("inverse-elman", "inverse"),
+     ("forward-utfsm", "forward")],
+)  # fmt: skip
 def test_shipped_model_quick_validation(name: str, kind: str) -> None:
     """Shipped models load, match their documented structure, and fit fresh rig data reasonably."""
     if name not in shipped_models():

@@ -18,7 +18,8 @@ PLANTS = [HammersteinPlant, RigPlant]
 
 @pytest.fixture(scope="module")
 def models():
-    return {name: load_model(name, ts=TS) for name in ("forward", "inverse")}
+    # the paper's Elman networks (RNNStepper); the gated default models are tested in test_gated.py
+    return {name: load_model(f"{name}-elman", ts=TS) for name in ("forward", "inverse")}
 
 
 def model_inputs(model, n, steps=300, seed=0):
@@ -195,13 +196,9 @@ def test_rig_force_is_zero_at_rest():
     np.testing.assert_allclose(rest_force(RigPlant), 0.0, atol=1e-9)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="known model defect: the identified network was never trained at rest and, from rest with x = v = 0, "
-    "outputs ~134 N at 0 A and ~1210 N at 1 A (the rig: 0 N)",
-)
 def test_hammerstein_force_is_near_zero_at_rest():
-    assert np.all(rest_force(HammersteinPlant) < 50.0)
+    """The default model at rest at mid-stroke gives the rig's 0 N (within 10 N) at 0 A and 1 A."""
+    assert np.all(rest_force(HammersteinPlant) < 10.0)
 
 
 @pytest.mark.parametrize("plant_cls", PLANTS)
@@ -259,8 +256,8 @@ def test_current_max_sets_the_action_range(plant_cls, good):
 
 
 def forward_with_ts(ts):
-    d = json.loads((MODELS_DIR / "forward.json").read_text())
-    return RNNModel.from_dict({**d, "ts": ts}, source="forward.json (edited)")
+    d = json.loads((MODELS_DIR / "forward-elman.json").read_text())
+    return RNNModel.from_dict({**d, "ts": ts}, source="forward-elman.json (edited)")
 
 
 @pytest.mark.parametrize(
@@ -468,3 +465,28 @@ def test_bad_variation_raises(spec):
 def test_variation_of_wrong_type_raises():
     with pytest.raises(TypeError, match="plant_variation"):
         make_variation(1.0)
+
+
+def test_cache_call_with_more_distinct_columns_than_it_holds():
+    """Regression (issue 11): a call whose new columns overflow the cache evicted its own hits and
+    duplicates mid-call and raised KeyError; every column must still come back right."""
+    cache, compute = ResponseCache(size=2), CountingCompute()
+    parts = [cache_inputs(level=0.1 * k, seed=k) for k in range(4)]
+    cache.columns(*parts[0], compute)  # a hit for the next call, evicted while it inserts
+    cols = [parts[0], parts[1], parts[2], parts[3], parts[1], parts[0]]  # hits, misses and duplicates
+    big = [np.concatenate([p[i] for p in cols], axis=1) for i in range(3)]
+    out = cache.columns(*big, compute)
+    expected = np.concatenate([compute(*p) for p in cols], axis=1)
+    np.testing.assert_array_equal(out, expected)
+
+
+def test_road_with_plant_variation_resets_a_large_vector_env():
+    """Regression (issue 11): the exact configuration that raised KeyError in ResponseCache.columns."""
+    import gymnasium as gym
+
+    env = gym.make_vec("MRDamperForceTracking-v0", num_envs=64, vectorization_mode="vector_entry_point",
+                       plant="hammerstein", reference="reachable", excitation="road", plant_variation="random",
+                       duration=0.05)  # fmt: skip
+    obs, _ = env.reset(seed=0)
+    assert obs.shape == (64, 8) and np.all(np.isfinite(obs))
+    env.close()

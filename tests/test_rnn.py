@@ -200,11 +200,14 @@ def test_hammerstein_is_rnn_then_linear_block() -> None:
     assert f.shape == (200,)
 
 
-@pytest.mark.parametrize("name", ["forward", "inverse", "forward-utfsm"])
+@pytest.mark.parametrize("name", ["forward", "inverse", "forward-utfsm", "forward-elman", "inverse-elman"])
 def test_shipped_models_load(name: str) -> None:
     if name not in shipped_models():
         pytest.skip(f"shipped model {name!r} not present yet")
     model = load_model(name)
     assert model.kind == name.split("-")[0]
-    assert model.hidden == ((10,) if model.kind == "forward" else (10, 10))
+    if name.endswith("elman"):  # the paper's networks
+        assert model.hidden == ((10,) if model.kind == "forward" else (10, 10))
+    else:  # the gated hysteretic RNN (and its inverse): 24 hysteresis units
+        assert model.hidden == (24,)
     assert "training" in model.metadata and "validation" in model.metadata

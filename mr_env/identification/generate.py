@@ -33,7 +33,14 @@ import numpy as np
 
 from mr_env.identification.data import DamperTest, write_dataset
 from mr_env.plants.rig import BoucWenParams, simulate
-from mr_env.signals.excitation import PAPER_AMPLITUDE, PAPER_MAX_VELOCITIES, SineExcitation
+from mr_env.signals.excitation import (
+    PAPER_AMPLITUDE,
+    PAPER_MAX_VELOCITIES,
+    Excitation,
+    NoExcitation,
+    RoadExcitation,
+    SineExcitation,
+)
 
 #: The paper's currents: 0 to 1 A in 0.1 A steps.
 PAPER_CURRENTS = tuple(round(0.1 * k, 1) for k in range(11))
@@ -95,23 +102,186 @@ PROFILES: dict[str, Callable[..., np.ndarray]] = {
 }
 
 
+def switching_profile(
+    t: np.ndarray, rng: np.random.Generator, hold: int = 1, levels: Sequence[float] = (0.0, 1.0)
+) -> np.ndarray:
+    """Random bang-bang current: every ``hold`` samples a fresh uniform choice among ``levels`` (A).
+
+    What a sliding-mode controller or an RL agent commands at the band's edges; ``hold`` = 1 switches at
+    every sample (the fastest a 10 kHz controller can), 1000 every 0.1 s."""
+    n = np.asarray(t).size
+    picks = rng.integers(0, len(levels), size=-(-n // int(hold)))
+    return np.repeat(np.asarray(levels, dtype=float)[picks], int(hold))[:n]
+
+
+def levels_profile(
+    t: np.ndarray, rng: np.random.Generator, hold: tuple[float, float] = (1e-4, 0.1), top: float = 2.0
+) -> np.ndarray:
+    """Random piecewise-constant current uniform in [0, ``top``] A, hold times log-uniform in ``hold`` (s):
+    every switching rate from every sample to every 0.1 s in one test."""
+    t = np.asarray(t, dtype=float)
+    span = t[-1] - t[0]
+    holds = np.exp(rng.uniform(*np.log(hold), size=int(span / hold[0]) + 2))
+    edges = t[0] + np.concatenate([[0.0], np.cumsum(holds)])
+    values = rng.uniform(0.0, top, size=holds.size)
+    return values[np.searchsorted(edges, t, side="right") - 1]
+
+
+def prbs_profile(t: np.ndarray, rng: np.random.Generator, mean_hold: float = 0.01, top: float = 2.0) -> np.ndarray:
+    """Pseudo-random binary current 0 / ``top`` A: the level flips after geometric hold times (mean
+    ``mean_hold`` s, at least one sample)."""
+    t = np.asarray(t, dtype=float)
+    ts = float(t[1] - t[0])
+    holds = rng.geometric(min(1.0, ts / mean_hold), size=t.size)
+    flips = np.zeros(t.size, dtype=int)
+    edges = np.cumsum(holds)
+    flips[edges[edges < t.size]] = 1
+    return top * (np.cumsum(flips) % 2)
+
+
+def chirp_profile(t: np.ndarray, rng: np.random.Generator, f0: float = 1.0, f1: float = 200.0, top: float = 2.0):
+    """Current sweeping 0-``top`` A at a frequency rising log-linearly from ``f0`` to ``f1`` Hz over the
+    test, with a random start phase."""
+    t = np.asarray(t, dtype=float)
+    span = max(float(t[-1] - t[0]), 1e-12)
+    k = math.log(f1 / f0) / span
+    phase = 2 * math.pi * f0 * (np.exp(k * (t - t[0])) - 1.0) / k + rng.uniform(0, 2 * math.pi)
+    return 0.5 * top * (1.0 - np.cos(phase))
+
+
+class _BurstExcitation(Excitation):
+    """Sine bursts that come to rest at mid-stroke: x = X s(t) sin(2π f t), where the envelope s rises
+    over one period, holds, falls over one period and then stays 0 for ``rest`` s, repeatedly.
+    The damper must then settle to the force at rest (0 N at mid-stroke with k1 (x − x0), x0 = 0)."""
+
+    def __init__(self, amplitude: float, frequency: float, cycles: int = 3, rest: float = 0.3) -> None:
+        self.amplitude, self.frequency, self.cycles, self.rest = amplitude, frequency, cycles, rest
+        self.burst = (cycles + 2) / frequency
+        self.cycle = self.burst + rest
+
+    def _envelope(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        tau = np.mod(t, self.cycle)
+        p = 1.0 / self.frequency
+        up, down = np.clip(tau / p, 0, 1), np.clip((self.burst - tau) / p, 0, 1)
+        r = np.minimum(up, down)
+        dr = np.where((tau < p) & (r == up), 1 / p, 0.0) - np.where(
+            (tau > self.burst - p) & (r == down) & (r > 0), 1 / p, 0.0
+        )
+        s = 0.5 * (1 - np.cos(math.pi * r))
+        return s, 0.5 * math.pi * np.sin(math.pi * r) * dr
+
+    def __call__(self, t: float) -> tuple[float, float]:
+        x, v = self.evaluate(np.array([t]))
+        return float(x[0]), float(v[0])
+
+    def evaluate(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        t = np.asarray(t, dtype=float)
+        s, ds = self._envelope(t)
+        om = 2 * math.pi * self.frequency
+        sn, cs = np.sin(om * t), np.cos(om * t)
+        return self.amplitude * s * sn, self.amplitude * (ds * sn + s * om * cs)
+
+    @property
+    def max_velocity(self) -> float:
+        return 2 * math.pi * self.frequency * self.amplitude * 1.2
+
+    def __repr__(self) -> str:
+        return f"BurstExcitation(amplitude={self.amplitude!r}, frequency={self.frequency!r}, rest={self.rest!r})"
+
+
+#: Current profiles of the controller-like tests: name -> (profile, kwargs). ``top`` is the upper current.
+CONTROLLER_KINDS: dict[str, tuple[Callable[..., np.ndarray], dict]] = {
+    "switch1": (switching_profile, {"hold": 1}),
+    "switch10": (switching_profile, {"hold": 10}),
+    "switch100": (switching_profile, {"hold": 100}),
+    "switch1000": (switching_profile, {"hold": 1000}),
+    "levels": (levels_profile, {}),
+    "prbs": (prbs_profile, {}),
+    "chirp": (chirp_profile, {}),
+}
+#: Motions of the controller-like tests: the paper's four sines, two road profiles, slow motion and
+#: bursts that come to rest, and a piston at rest.
+CONTROLLER_MOTIONS = (
+    "sine0.052",
+    "sine0.131",
+    "sine0.262",
+    "sine0.524",
+    "road0.1",
+    "road0.25",
+    "slow",
+    "burst",
+    "rest",
+)
+DEFAULT_CONTROLLER_DURATION = 1.0
+DEFAULT_HIGH_CURRENTS = (1.2, 1.4, 1.6, 1.8, 2.0)
+
+
+def _motion(name: str, horizon: float, rng: np.random.Generator) -> Excitation:
+    if name.startswith("sine"):
+        return SineExcitation.paper_preset(float(name[4:]))
+    if name.startswith("road"):
+        road = RoadExcitation(rms_velocity=float(name[4:]), band=(0.5, 12.0), peak_displacement=0.03, horizon=horizon)
+        road.reset(rng)
+        return road
+    if name == "slow":
+        return SineExcitation(0.002, 0.8)  # 0.01 m/s peak: the whole cycle near velocity reversal
+    if name == "burst":
+        return _BurstExcitation(0.01, 2.0)  # 0.126 m/s bursts, then 0.3 s at rest
+    if name == "rest":
+        return NoExcitation()
+    raise ValueError(f"unknown controller-test motion {name!r}; choose from {CONTROLLER_MOTIONS}")
+
+
+def _controller_specs(duration: float, top: float, motions, kinds, seed: int | None) -> list[_Spec]:
+    unknown = [k for k in kinds if k not in CONTROLLER_KINDS]
+    if unknown:
+        raise ValueError(f"unknown controller-test kind(s) {unknown}; choose from {list(CONTROLLER_KINDS)}")
+    specs = []
+    settle = 0.3
+    for motion in motions:
+        for kind in kinds:
+            if motion == "rest" and kind not in ("levels", "switch100"):
+                continue  # at rest every profile gives the same (zero) force: two suffice
+            fn, kw = CONTROLLER_KINDS[kind]
+            tops = (1.0, top) if kind.startswith("switch") else (top,)
+            for hi in tops:
+                name = f"ctl_{kind}_{motion}_top{hi:g}"
+                exc = _motion(motion, settle + duration, _rng(seed, name, 2))
+                kw2 = {**kw, **({"levels": (0.0, hi)} if kind.startswith("switch") else {"top": hi})}
+                specs.append(
+                    _Spec(
+                        name, exc, duration, 0.0, lambda t, rng, fn=fn, kw2=kw2: fn(t, rng, **kw2),
+                        {"kind": kind, "family": "controller", "motion": motion, "top_current": hi},
+                        settle_time=settle,
+                    )
+                )  # fmt: skip
+    return specs
+
+
 # --------------------------------------------------------------------------------------------------------
 # Test specifications and the batched run
 
 
 @dataclass
 class _Spec:
-    """One test to record: its excitation, recorded duration (s), current profile and metadata."""
+    """One test to record: its excitation, recorded duration (s), current profile and metadata.
+
+    ``settle_cycles`` counts excitation periods for a periodic excitation and seconds for any other
+    (``settle_time``); either way that much runs and is discarded before recording.
+    """
 
     name: str
-    excitation: SineExcitation
+    excitation: Excitation
     duration: float
     settle_cycles: float
     profile: Callable[[np.ndarray, np.random.Generator], np.ndarray]
     meta: dict = field(default_factory=dict)
+    settle_time: float | None = None
 
     @property
     def settle(self) -> float:
+        if self.settle_time is not None:
+            return self.settle_time
         return self.settle_cycles * self.excitation.period
 
 
@@ -121,7 +291,9 @@ def _rng(seed: int | None, name: str, stream: int) -> np.random.Generator:
     return np.random.default_rng(key if seed is None else [int(seed), *key])
 
 
-def _paper_specs(cycles: float, settle_cycles: float, velocities, currents, amplitude: float) -> list[_Spec]:
+def _paper_specs(
+    cycles: float, settle_cycles: float, velocities, currents, amplitude: float, family: str = "paper"
+) -> list[_Spec]:
     specs = []
     for v in velocities:
         exc = _excitation(v, amplitude)
@@ -130,7 +302,7 @@ def _paper_specs(cycles: float, settle_cycles: float, velocities, currents, ampl
                 _Spec(
                     f"sine_v{v:g}_i{i:g}", exc, cycles * exc.period, settle_cycles,
                     lambda t, rng, i=float(i): np.full(np.shape(t), i),
-                    {"kind": "constant", "nominal_current": float(i), "cycles": cycles},
+                    {"kind": "constant", "family": family, "nominal_current": float(i), "cycles": cycles},
                 )
             )  # fmt: skip
     return specs
@@ -144,7 +316,11 @@ def _varying_specs(duration: float, settle_cycles: float, velocities, kinds, amp
     for v in velocities:
         exc = _excitation(v, amplitude)
         for kind in kinds:
-            specs.append(_Spec(f"{kind}_v{v:g}", exc, duration, settle_cycles, PROFILES[kind], {"kind": kind}))
+            specs.append(
+                _Spec(
+                    f"{kind}_v{v:g}", exc, duration, settle_cycles, PROFILES[kind], {"kind": kind, "family": "varying"}
+                )
+            )
     return specs
 
 
@@ -184,14 +360,7 @@ def _run(
         current[:k0, j] = prof[0]  # settle on the first level
         current[k0 : k0 + n, j] = prof
         current[k0 + n :, j] = prof[-1]
-    amp = np.array([s.excitation.amplitude for s in specs])
-    om = np.array([2 * math.pi * s.excitation.frequency for s in specs])
-
-    def x_of(tq: np.ndarray) -> np.ndarray:
-        return amp * np.sin(om * tq[..., None])
-
-    def v_of(tq: np.ndarray) -> np.ndarray:
-        return (amp * om) * np.cos(om * tq[..., None])
+    x_of, v_of = _batched_motion([s.excitation for s in specs])
 
     from tqdm import tqdm
 
@@ -205,11 +374,14 @@ def _run(
         if noise_std > 0:
             f = f + _rng(seed, s.name, 1).normal(0.0, noise_std, n)
         exc = s.excitation
+        motion = (
+            {"amplitude": exc.amplitude, "frequency": exc.frequency, "max_velocity": _paper_velocity(exc)}
+            if isinstance(exc, SineExcitation)
+            else {"max_velocity": round(float(np.max(np.abs(vs[sl, j]))), 3), "excitation": repr(exc)}
+        )
         meta = {
             **s.meta,
-            "amplitude": exc.amplitude,
-            "frequency": exc.frequency,
-            "max_velocity": _paper_velocity(exc),
+            **motion,
             "settle_time": k0 * ts,
             "noise_std": noise_std,
             "ts": ts,
@@ -219,6 +391,30 @@ def _run(
         }
         tests.append(DamperTest(s.name, ts * np.arange(n), current[sl, j], xs[sl, j], vs[sl, j], f, meta))
     return tests
+
+
+def _batched_motion(excitations: Sequence[Excitation]) -> tuple[Callable, Callable]:
+    """x(t), ẋ(t) of a batch of tests as functions of a time array (shape S -> S + (n,)).
+
+    Sines (most tests) are evaluated together in one expression; any other excitation on its own.
+    """
+    sines = [j for j, e in enumerate(excitations) if isinstance(e, SineExcitation)]
+    others = [j for j, e in enumerate(excitations) if not isinstance(e, SineExcitation)]
+    amp = np.array([excitations[j].amplitude for j in sines])
+    om = np.array([2 * math.pi * excitations[j].frequency for j in sines])
+    ph = np.array([excitations[j].phase for j in sines])
+
+    def both(tq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        x = np.empty((*tq.shape, len(excitations)))
+        v = np.empty_like(x)
+        arg = om * tq[..., None] + ph
+        x[..., sines] = amp * np.sin(arg)
+        v[..., sines] = (amp * om) * np.cos(arg)
+        for j in others:
+            x[..., j], v[..., j] = excitations[j].evaluate(tq)
+        return x, v
+
+    return (lambda tq: both(tq)[0]), (lambda tq: both(tq)[1])
 
 
 def _paper_velocity(exc: SineExcitation) -> float:
@@ -289,12 +485,47 @@ def generate_dataset(
     kinds: Sequence[str] = VARYING_KINDS,
     amplitude: float = PAPER_AMPLITUDE,
     progress: bool = False,
+    high_currents: Sequence[float] = DEFAULT_HIGH_CURRENTS,
+    controller_kinds: Sequence[str] = tuple(CONTROLLER_KINDS),
+    controller_motions: Sequence[str] = CONTROLLER_MOTIONS,
+    controller_duration: float = DEFAULT_CONTROLLER_DURATION,
+    top_current: float = 2.0,
 ) -> list[DamperTest]:
-    """:func:`paper_protocol` followed by :func:`varying_current_tests` (``kinds=()`` for none), simulated as
-    one batch; each test equals the one those functions give for the same arguments."""
+    """The whole identification set, simulated as one batch, in four families (``meta["family"]``):
+
+    1. ``paper`` — :func:`paper_protocol`'s 44 constant-current sine tests (0-1 A), first and in the
+       paper's order, so that :func:`~mr_env.identification.data.split_train_validation` on them gives the
+       paper's split;
+    2. ``varying`` — :func:`varying_current_tests` (``kinds=()`` for none);
+    3. ``high-current`` — the same sines at constant ``high_currents`` (A; default 1.2-2 A: the
+       RD-8041-1's intermittent range);
+    4. ``controller`` — :func:`controller_tests`: what a controller or an agent commands (bang-bang
+       switching every 1/10/100/1000 samples, random levels and holds, PRBS, chirps, up to ``top_current``
+       A) under the four sines, road motion, slow motion, bursts that come to rest, and rest.
+
+    Each test equals the one the family's own function gives for the same arguments."""
     specs = _paper_specs(cycles, settle_cycles, velocities, currents, amplitude)
     specs += _varying_specs(varying_duration, settle_cycles, velocities, kinds, amplitude)
+    specs += _paper_specs(cycles, settle_cycles, velocities, high_currents, amplitude, family="high-current")
+    specs += _controller_specs(controller_duration, top_current, controller_motions, controller_kinds, seed)
     return _run(specs, ts, noise_std, seed, params, progress)
+
+
+def controller_tests(
+    ts: float = 1e-4,
+    duration: float = DEFAULT_CONTROLLER_DURATION,
+    noise_std: float = DEFAULT_NOISE_STD,
+    seed: int | None = 0,
+    params: BoucWenParams | None = None,
+    kinds: Sequence[str] = tuple(CONTROLLER_KINDS),
+    motions: Sequence[str] = CONTROLLER_MOTIONS,
+    top_current: float = 2.0,
+    progress: bool = False,
+) -> list[DamperTest]:
+    """Tests with the currents a controller commands (:data:`CONTROLLER_KINDS`) under
+    :data:`CONTROLLER_MOTIONS`, ``duration`` s each after 0.3 s discarded, named
+    ``ctl_<kind>_<motion>_top<A>``; bang-bang kinds run at a top current of 1 A and of ``top_current``."""
+    return _run(_controller_specs(duration, top_current, motions, kinds, seed), ts, noise_std, seed, params, progress)
 
 
 # --------------------------------------------------------------------------------------------------------
@@ -356,6 +587,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="recorded seconds per time-varying-current test (default: %(default)g)",
     )  # fmt: skip
     parser.add_argument(
+        "--high-currents", type=_floats, default=list(DEFAULT_HIGH_CURRENTS),
+        help="comma-separated constant currents above 1 A for extra sine tests (default: 1.2,...,2; '' for none)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--controller", default=",".join(CONTROLLER_KINDS),
+        help="comma-separated controller-like current kinds from " + ",".join(CONTROLLER_KINDS) + ", or 'none'",
+    )  # fmt: skip
+    parser.add_argument(
+        "--controller-duration", type=float, default=DEFAULT_CONTROLLER_DURATION,
+        help="recorded seconds per controller-like test (default: %(default)g)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--top-current", type=float, default=2.0, help="highest current of the controller-like tests, A (default: 2)"
+    )
+    parser.add_argument(
         "--precision", type=int, default=10, help="significant digits in a CSV file (default: %(default)s)"
     )
     parser.add_argument(
@@ -363,15 +609,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     parser.epilog = (
-        "With the defaults: 56 tests, 2.0 million samples, an 80 MB .npz, in about 5-10 s. Each test's noise and "
+        "With the defaults: 56 paper and varying-current tests, 20 high-current sine tests and the controller-like "
+        "tests (about 3.5 million samples) in well under a minute. Each test's noise and "
         "random current profile are seeded by (--seed, test name). Example: mrdamper generate-data -o data/rig.npz "
         "--figures figures/"
     )
 
 
+def _names(text: str) -> list[str]:
+    return [] if text.strip().lower() == "none" else [k.strip() for k in text.split(",") if k.strip()]
+
+
 def run(args: argparse.Namespace) -> int:
     """``mrdamper generate-data``: generate, write, summarise."""
-    kinds = [] if args.varying.strip().lower() == "none" else [k.strip() for k in args.varying.split(",") if k.strip()]
+    kinds = _names(args.varying)
+    ctl = _names(args.controller)
     if args.output.suffix.lower() not in (".npz", ".csv"):
         raise SystemExit(f"generate-data: --output must end in .npz or .csv, got {args.output}")
     t0 = time.perf_counter()
@@ -379,16 +631,19 @@ def run(args: argparse.Namespace) -> int:
         tests = generate_dataset(
             ts=args.ts, cycles=args.cycles, varying_duration=args.varying_duration, noise_std=args.noise,
             seed=args.seed, settle_cycles=args.settle_cycles, velocities=args.velocities, currents=args.currents,
-            kinds=kinds, progress=not args.quiet,
+            kinds=kinds, progress=not args.quiet, high_currents=args.high_currents, controller_kinds=ctl,
+            controller_duration=args.controller_duration, top_current=args.top_current,
         )  # fmt: skip
     except ValueError as exc:  # bad option values: a one-line error, not a traceback
         raise SystemExit(f"generate-data: {exc}") from None
     elapsed = time.perf_counter() - t0
     write_dataset(tests, args.output, precision=args.precision)
-    n_const = sum(t.meta["kind"] == "constant" for t in tests)
+    families = {}
+    for t in tests:
+        families[t.meta["family"]] = families.get(t.meta["family"], 0) + 1
     samples = sum(len(t) for t in tests)
     print(
-        f"wrote {args.output}: {len(tests)} tests ({n_const} constant-current, {len(tests) - n_const} varying), "
+        f"wrote {args.output}: {len(tests)} tests ({', '.join(f'{n} {f}' for f, n in families.items())}), "
         f"{samples} samples at ts = {args.ts:g} s, noise {args.noise:g} N, seed {args.seed}; "
         f"simulated in {elapsed:.1f} s"
     )

@@ -44,8 +44,10 @@ INVERSE_TARGET = (0.524, 0.05)  # A
 
 
 def at_velocity(tests: Sequence[DamperTest], v_max: float, rtol: float = 0.03) -> list[DamperTest]:
-    """Constant-current tests whose peak velocity is within ``rtol`` of ``v_max`` (m/s), by current."""
-    chosen = [t for t in tests if is_constant_current(t) and abs(test_max_velocity(t) - v_max) <= rtol * v_max]
+    """The paper's constant-current tests (0-1 A; ``meta["family"]`` "paper" or unset) whose peak velocity
+    is within ``rtol`` of ``v_max`` (m/s), by current."""
+    chosen = [t for t in tests if is_constant_current(t) and abs(test_max_velocity(t) - v_max) <= rtol * v_max
+              and t.meta.get("family", "paper") == "paper"]  # fmt: skip
     return sorted(chosen, key=lambda t: float(t.current[0]))
 
 
@@ -89,7 +91,34 @@ def identification_metrics(
         }
         if all_tests is not None:
             out[kind]["target_all_currents"] = target_check(model, all_tests, *target, settle=settle)
+    if forward is not None and inverse is not None:
+        out["round_trip"] = round_trip(forward, inverse, [t for t in val_tests if is_constant_current(t)], settle)
     return out
+
+
+def round_trip(
+    forward: Any, inverse: Any, tests: Sequence[DamperTest], settle: float = DEFAULT_SETTLE
+) -> dict[str, Any]:
+    """Inverse then forward on each test: i_hat = inverse(F, x, v), F_rt = forward(i_hat, x, v); the force
+    error F_rt - F (N) and the current error i_hat - i (A), RMSE and max over the tests."""
+    from dataclasses import replace
+
+    rows = []
+    for t in tests:
+        i_hat = predict(inverse, t)
+        f_rt = predict(forward, replace(t, current=i_hat))
+        m = evaluation_mask(t, settle)
+        ef, ei = (f_rt - t.force)[m], (i_hat - t.current)[m]
+        rows.append({
+            "test": t.name,
+            "force_rmse": float(np.sqrt(np.mean(ef**2))),
+            "force_max": float(np.abs(ef).max()),
+            "current_rmse": float(np.sqrt(np.mean(ei**2))),
+            "current_max": float(np.abs(ei).max()),
+        })  # fmt: skip
+    agg = {k: (float(np.sqrt(np.mean([r[k] ** 2 for r in rows]))) if "rmse" in k else max(r[k] for r in rows))
+           for k in ("force_rmse", "force_max", "current_rmse", "current_max")} if rows else {}  # fmt: skip
+    return {"n_tests": len(rows), **agg, "tests": rows}
 
 
 def markdown_table(metrics: dict[str, Any]) -> str:
@@ -130,6 +159,13 @@ def markdown_table(metrics: dict[str, Any]) -> str:
             lines += ["", f"Time-varying-current tests ({m['unit']}): "
                       + ", ".join(f"{r['test']} {r['rmse']:.3g} / {r['max_error']:.3g}" for r in others)]  # fmt: skip
         rel = m["overall"].get("relative_rmse")
+        if kind == "inverse" and metrics.get("round_trip", {}).get("n_tests"):
+            rt = metrics["round_trip"]
+            lines.append(
+                f"\nRound trip inverse → forward on the {rt['n_tests']} constant-current validation tests: "
+                f"force RMSE {rt['force_rmse']:.3g} N, max {rt['force_max']:.3g} N "
+                f"(current RMSE {rt['current_rmse']:.3g} A, max {rt['current_max']:.3g} A)."
+            )
         rel_text = f", RMSE / RMS of the target {rel:.3g}" if rel is not None else ""
         lines.append(f"\nOverall: RMSE {m['overall']['rmse']:.4g}, max abs error {m['overall']['max_error']:.4g} "
                      f"{m['unit']} over {m['overall']['n_tests']} tests{rel_text}.")  # fmt: skip

@@ -50,6 +50,7 @@ from mr_env.plants.rnn import (
     ElmanNet,
     Normalization,
     RNNModel,
+    load_model,
 )
 
 KINDS = ("forward", "inverse")
@@ -425,12 +426,37 @@ def evaluation_mask(test: DamperTest, settle: float = DEFAULT_SETTLE) -> np.ndar
 
 def predict(model: RNNModel, test: DamperTest) -> np.ndarray:
     """The model's prediction over a whole test from rest: force (N) for forward, current (A) for inverse."""
+    from mr_env.plants.gated import GatedModel
+
     x, _ = model_io(test, model.kind)
+    if isinstance(model, GatedModel):  # the data sets' convention: w_k from the currents before t_k
+        lb = LinearBlockParams(**model.linear_block) if model.linear_block else LinearBlockParams()
+        return LinearBlock(model.ts, lb).simulate(model.nonlinear_force(test.current, test.x, test.v))
     y = model.simulate(x)
     if model.kind == "forward":
         lb = LinearBlockParams(**model.linear_block) if model.linear_block else LinearBlockParams()
         y = LinearBlock(model.ts, lb).simulate(y)
     return y
+
+
+def predict_many(model: Any, tests: Sequence[DamperTest]) -> list[np.ndarray]:
+    """:func:`predict` for every test; a gated model steps the tests of one length side by side."""
+    from mr_env.plants.gated import GatedInverse, GatedModel
+
+    if not isinstance(model, (GatedModel, GatedInverse)):
+        return [predict(model, t) for t in tests]
+    out: list[Any] = [None] * len(tests)
+    for length in sorted({len(t) for t in tests}):
+        group = [j for j, t in enumerate(tests) if len(t) == length]
+        cols = {f: np.stack([getattr(tests[j], f) for j in group], axis=1) for f in ("current", "x", "v", "force")}
+        if isinstance(model, GatedModel):
+            lb = LinearBlockParams(**model.linear_block) if model.linear_block else LinearBlockParams()
+            y = LinearBlock(model.ts, lb).simulate(model.nonlinear_force(cols["current"], cols["x"], cols["v"]))
+        else:
+            y = model.simulate(np.stack([cols["force"], cols["x"], cols["v"]], axis=-1))
+        for c, j in enumerate(group):
+            out[j] = y[:, c]
+    return out
 
 
 def evaluate(
@@ -440,9 +466,9 @@ def evaluate(
     from mr_env.metrics import max_abs_error, rmse
 
     rows = []
-    for test in tests:
+    for test, y in zip(tests, predict_many(model, tests), strict=True):
         _, target = model_io(test, model.kind)
-        err = predict(model, test) - target
+        err = y - target
         m = evaluation_mask(test, settle)
         rows.append({
             "test": test.name,
@@ -566,6 +592,26 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--model", choices=("forward", "inverse", "both"), default="forward")
     parser.add_argument(
+        "--structure", choices=("gated", "elman"), default="gated",
+        help="gated: the current-gated hysteretic RNN with the coil lag in front (the shipped default, fitted by "
+        "least squares in seconds to minutes; its inverse is matched to it, so --model inverse needs --forward); "
+        "elman: the paper's Elman networks trained by Levenberg-Marquardt (default: %(default)s)",
+    )  # fmt: skip
+    parser.add_argument("--forward", default=None, help="gated --model inverse: the forward model file to match")
+    parser.add_argument("--kappa", default=None, help="gated: comma-separated flip rates of the units, 1/m")
+    parser.add_argument("--beta", default=None, help="gated: comma-separated relaxation speeds of the units, m/s")
+    parser.add_argument(
+        "--eta", default=None,
+        help="gated: the coil-lag rate in 1/s (default 190, Spencer's value), or comma-separated rates to choose "
+        "from by the RMSE on the varying-current validation tests",
+    )  # fmt: skip
+    parser.add_argument(
+        "--top-current",
+        type=float,
+        default=None,
+        help="gated: identified current range 0-A (default: the data's maximum)",
+    )
+    parser.add_argument(
         "--hidden",
         type=_hidden,
         default=None,
@@ -619,6 +665,81 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
+def _floats(text: str | None) -> tuple[float, ...] | None:
+    if text is None:
+        return None
+    try:
+        return tuple(float(v) for v in text.split(",") if v.strip())
+    except ValueError:
+        raise ValueError(f"expected comma-separated numbers, got {text!r}") from None
+
+
+def _validation_summary(report: dict) -> dict:
+    """The per-split summaries of :func:`validation_report` (no per-test rows) for a model's metadata."""
+    return {k: {"unit": r["unit"], "overall": r["overall"], "by_velocity": r["by_velocity"]} for k, r in report.items()}
+
+
+def _run_gated(args: argparse.Namespace, train_tests, val_tests, desc: str) -> int:
+    """``mrdamper identify --structure gated``: least-squares fit of the gated forward model and its inverse."""
+    from mr_env.identification import gated_fit
+    from mr_env.plants.gated import GatedModel
+
+    command = "mrdamper " + " ".join(sys.argv[1:]) if sys.argv[1:2] == ["identify"] else None
+    out = Path(args.output)
+    kw = {}
+    for key, name in (("kappa", "kappa"), ("beta", "beta"), ("eta_grid", "eta")):
+        values = _floats(getattr(args, name))
+        if values:
+            kw[key] = values
+    top = args.top_current or float(max(np.max(t.current) for t in train_tests))
+    split = (
+        f"data.split_train_validation(fraction={args.fraction:g}): "
+        f"{len(train_tests)} train / {len(val_tests)} validation"
+    )
+    reports = {}
+    forward = None
+    if args.model in ("forward", "both"):
+        print(f"gated forward model on {desc}; {split}")
+        forward, rec = gated_fit.fit_gated(
+            train_tests, val_tests, current_range=(0.0, top), progress=not args.quiet, **kw
+        )
+        rec.update({"data": desc, "split": split, "command": command})
+        forward.metadata["training"] = rec
+        report = validation_report(forward, train_tests, val_tests)
+        forward.metadata["validation"] = _validation_summary(report)
+        path = out / "forward.json" if args.model == "both" else out
+        forward.save(path)
+        rmse, secs = rec["val_rmse"], rec["time_s"]
+        print(f"forward: eta {forward.eta:g} 1/s, validation RMSE {rmse:.2f} N, {secs:.0f} s -> {path}")
+        print(format_table(report["validation"]["tests"], "N", "forward model, validation tests:"))
+        reports["forward"] = {"model": str(path), "training": rec, **report}
+    if args.model in ("inverse", "both"):
+        if forward is None:
+            if not args.forward:
+                raise ValueError("--structure gated --model inverse needs --forward FILE (the forward model to match)")
+            forward = load_model(args.forward, ts=train_tests[0].ts)
+            if not isinstance(forward, GatedModel):
+                raise ValueError(
+                    f"--forward {args.forward}: a gated inverse matches a gated forward model, got {forward!r}"
+                )
+        const_tr = [t for t in train_tests if is_constant_current(t)]
+        inverse, rec = gated_fit.fit_inverse(forward, const_tr, progress=not args.quiet)
+        rec.update({"data": desc, "split": split, "command": command, "forward": forward.source or "(fitted here)"})
+        inverse.metadata["training"] = rec
+        report = validation_report(inverse, train_tests, val_tests)
+        inverse.metadata["validation"] = _validation_summary(report)
+        path = out / "inverse.json" if args.model == "both" else out
+        inverse.save(path)
+        print(f"inverse: hold force {inverse.hold_force:g} N, {rec['time_s']:.0f} s -> {path}")
+        print(format_table(report["validation"]["tests"], "A", "inverse model, validation tests:"))
+        reports["inverse"] = {"model": str(path), "training": rec, **report}
+    if args.report:
+        Path(args.report).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.report).write_text(json.dumps(reports, indent=1, default=float) + "\n")
+        print(f"report -> {args.report}")
+    return 0
+
+
 def run(args: argparse.Namespace) -> int:
     """``mrdamper identify``: train, save, print the validation report."""
     from mr_env.identification import data
@@ -628,6 +749,8 @@ def run(args: argparse.Namespace) -> int:
     tests, desc = load_tests(args.data, args.ts)
     tests = select_tests(tests, args.tests)
     train_tests, val_tests = data.split_train_validation(tests, fraction=args.fraction)
+    if args.structure == "gated":
+        return _run_gated(args, train_tests, val_tests, desc)
     kinds = KINDS if args.model == "both" else (args.model,)
     out = Path(args.output)
     # the command line, when run as `mrdamper identify ...` (not when called from Python)
@@ -651,10 +774,7 @@ def run(args: argparse.Namespace) -> int:
         result = train_model(tr, va, config, not args.quiet, desc, print, split)
         result.model.metadata["training"]["command"] = command
         report = validation_report(result.model, tr, va)
-        result.model.metadata["validation"] = {
-            split: {"unit": rep["unit"], "overall": rep["overall"], "by_velocity": rep["by_velocity"]}
-            for split, rep in report.items()
-        }
+        result.model.metadata["validation"] = _validation_summary(report)
         path = out / f"{kind}.json" if len(kinds) > 1 else out
         result.model.save(path)
         info = result.info

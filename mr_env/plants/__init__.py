@@ -1,5 +1,6 @@
-"""Plants: the linear block (eqs. 1-3), the identified Hammerstein model, the virtual rig, and the plant
-interface/registry the env composes."""
+"""Plants: the linear block (eqs. 1-3), the identified Hammerstein model (the gated hysteretic RNN or the
+paper's Elman network, then G(s)), the virtual rig, validity checks, and the plant interface/registry the
+env composes."""
 
 from mr_env.plants.base import (
     CURRENT_CONTINUOUS,
@@ -10,6 +11,7 @@ from mr_env.plants.base import (
     plant_names,
     register_plant,
 )
+from mr_env.plants.gated import GatedInverse, GatedModel
 from mr_env.plants.hammerstein import HammersteinPlant
 from mr_env.plants.linear_block import A0, A1, K_GAIN, LinearBlock, LinearBlockParams, LinearPlant, zoh_discretize
 from mr_env.plants.rig_plant import RigPlant
@@ -24,6 +26,8 @@ __all__ = [
     "A1",
     "CURRENT_CONTINUOUS",
     "CURRENT_INTERMITTENT",
+    "GatedInverse",
+    "GatedModel",
     "HammersteinPlant",
     "K_GAIN",
     "LinearBlock",

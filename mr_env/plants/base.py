@@ -174,7 +174,9 @@ class ResponseCache:
             self.key(current[:, j], x[:, j], v[:, j], *(float(e) for a in extra for e in np.ravel(a[j])))
             for j in range(m)
         ]
-        todo = [j for j, k in enumerate(keys) if k is None or k not in self._data]
+        # cached columns are taken now: inserting this call's results may evict them (FIFO)
+        have = {k: self._data[k] for k in keys if k is not None and k in self._data}
+        todo = [j for j, k in enumerate(keys) if k is None or k not in have]
         # one computation per distinct missing key (equal columns are computed once)
         first: dict[Any, int] = {}
         unique = [j for j in todo if keys[j] is None or first.setdefault(keys[j], j) == j]
@@ -185,8 +187,10 @@ class ResponseCache:
             for pos, j in enumerate(unique):
                 results[j] = out[:, pos]
                 if keys[j] is not None:
+                    have[keys[j]] = out[:, pos]
                     if len(self._data) >= self.size:
                         self._data.pop(next(iter(self._data)))
                     self._data[keys[j]] = out[:, pos]
-        cols = [results[j] if j in results else self._data[keys[j]] for j in range(m)]
+        # a column equal to another one of this call, or cached, comes from ``have`` (never evicted mid-call)
+        cols = [results[j] if j in results else have[keys[j]] for j in range(m)]
         return np.stack(cols, axis=1)

@@ -14,8 +14,12 @@ from pathlib import Path
 import numpy as np
 
 from mr_env.plants.base import CURRENT_CONTINUOUS, CurrentPlant, ResponseCache
+from mr_env.plants.gated import GatedModel
 from mr_env.plants.linear_block import LinearBlock, LinearBlockParams
-from mr_env.plants.rnn import TS_RTOL, RNNModel, RNNStepper, load_model
+from mr_env.plants.rnn import TS_RTOL, RNNModel, check_current_range, load_model
+
+#: Forward model types the Hammerstein plant runs (both have ``stepper(n)``).
+ForwardModel = RNNModel | GatedModel
 
 
 class HammersteinModel:
@@ -26,7 +30,7 @@ class HammersteinModel:
         linear: coefficients of G(s); default: the ones recorded in the model file (the paper's eq. 1).
     """
 
-    def __init__(self, forward: RNNModel, linear: LinearBlockParams | None = None) -> None:
+    def __init__(self, forward: ForwardModel, linear: LinearBlockParams | None = None) -> None:
         if len(forward.inputs) != 3:
             raise ValueError(f"a forward model has 3 inputs (current, x, v); got {forward!r}")
         if linear is None:
@@ -42,6 +46,8 @@ class HammersteinModel:
 
     def nonlinear_force(self, current: np.ndarray, x: np.ndarray, v: np.ndarray) -> np.ndarray:
         """The RNN's output w (N) for sequences sampled at ``ts``: (T,) or (T, n) arrays (A, m, m/s)."""
+        if isinstance(self.forward, GatedModel):  # data-set convention: w_k from currents before t_k
+            return self.forward.nonlinear_force(current, x, v)
         inputs = np.stack(np.broadcast_arrays(*(np.asarray(a, float) for a in (current, x, v))), axis=-1)
         return self.forward.simulate(inputs)
 
@@ -78,12 +84,12 @@ class HammersteinPlant(CurrentPlant):
     def __init__(
         self,
         ts: float,
-        model: RNNModel | str | Path = "forward",
+        model: ForwardModel | str | Path = "forward",
         current_max: float = CURRENT_CONTINUOUS,
         linear: LinearBlockParams | None = None,
     ) -> None:
         super().__init__(ts, current_max)
-        if isinstance(model, RNNModel):
+        if not isinstance(model, (str, Path)):  # a model object (checked below)
             if not math.isclose(model.ts, self.ts, rel_tol=TS_RTOL):
                 raise ValueError(
                     f"forward model identified at ts = {model.ts:g} s but the env runs at ts = {self.ts:g} s; "
@@ -94,6 +100,7 @@ class HammersteinPlant(CurrentPlant):
             forward = load_model(model, ts=self.ts)
         if len(forward.inputs) != 3 or forward.kind != "forward":
             raise ValueError(f"HammersteinPlant needs a forward model (current, x, v -> force); got {forward!r}")
+        check_current_range(forward, self.current_max, "forward model")
         self.model = forward
         if linear is None:
             linear = LinearBlockParams(**forward.linear_block) if forward.linear_block else LinearBlockParams()
@@ -103,11 +110,15 @@ class HammersteinPlant(CurrentPlant):
 
     def configure(self, n: int) -> None:
         self.n = int(n)
-        self._rnn = RNNStepper(self.model, self.n)
-        self._rnn0: RNNStepper | None = None  # the 0-A copy, only while plant variation is on
+        self._rnn = self.model.stepper(self.n)
+        # w at 0 A for plant variation: the gated model gives it from its own memory (exact); an Elman
+        # network needs a second copy run at 0 A, made only while plant variation is on
+        self._zero = getattr(self._rnn, "w_zero", None)
+        self._rnn0 = None
         self.block = LinearBlock(self.ts, self.linear_params, self.n)
         self._ys = np.ones(self.n)
         self._vs = np.ones(self.n)
+        self._varied = False
         self._in = self._rnn.inputs
 
     def reset(self, rows: np.ndarray, scales: np.ndarray | None = None) -> None:
@@ -115,10 +126,12 @@ class HammersteinPlant(CurrentPlant):
         self.block.z[rows] = 0.0
         if scales is None:
             return
-        if self._rnn0 is None:
-            self._rnn0 = RNNStepper(self.model, self.n)
-            self._rnn0.inputs[:, 0] = 0.0
-        self._rnn0.reset(rows)
+        if self._zero is None:
+            if self._rnn0 is None:
+                self._rnn0 = self.model.stepper(self.n)
+                self._rnn0.inputs[:, 0] = 0.0
+            self._rnn0.reset(rows)
+        self._varied = True
         scales = np.asarray(scales, dtype=float).reshape(-1, 2)
         self._ys[rows], self._vs[rows] = scales[:, 0], scales[:, 1]
 
@@ -132,13 +145,16 @@ class HammersteinPlant(CurrentPlant):
         inp[:, 1] = x1
         inp[:, 2] = v1
         w = self._rnn.step()
-        if self._rnn0 is not None:
-            i0 = self._rnn0.inputs
-            i0[:, 1] = x1
-            i0[:, 2] = v1
-            w0 = self._rnn0.step()
+        if self._varied:
+            w0 = self._zero if self._zero is not None else self._w0(x1, v1)
             w = self._vs * w0 + self._ys * (w - w0)
         return self.block.step(w, delta)
+
+    def _w0(self, x1, v1) -> np.ndarray:
+        i0 = self._rnn0.inputs
+        i0[:, 1] = x1
+        i0[:, 2] = v1
+        return self._rnn0.step()
 
     def step_scalar(self, action: float, delta: float, x0: float, v0: float, x1: float, v1: float) -> float:
         inp = self._in
@@ -146,17 +162,14 @@ class HammersteinPlant(CurrentPlant):
         inp[0, 1] = x1
         inp[0, 2] = v1
         w = float(self._rnn.step()[0])
-        if self._rnn0 is not None:
-            i0 = self._rnn0.inputs
-            i0[0, 1] = x1
-            i0[0, 2] = v1
-            w0 = float(self._rnn0.step()[0])
+        if self._varied:
+            w0 = float((self._zero if self._zero is not None else self._w0(x1, v1))[0])
             w = float(self._vs[0]) * w0 + float(self._ys[0]) * (w - w0)
         return self.block.step_scalar(w, delta)
 
     def _network(self, current: np.ndarray, x1: np.ndarray, v1: np.ndarray) -> np.ndarray:
         inputs = np.stack([current, x1, v1], axis=-1)
-        return RNNStepper(self.model, current.shape[1]).simulate(inputs)
+        return self.model.stepper(current.shape[1]).simulate(inputs)
 
     def response(
         self, current: np.ndarray, x: np.ndarray, v: np.ndarray, delta: np.ndarray, scales: np.ndarray | None = None

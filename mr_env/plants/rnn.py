@@ -573,6 +573,23 @@ class RNNModel:
         """Number of weights and biases."""
         return self.net.n_params
 
+    @property
+    def state_dim(self) -> int:
+        """Context units per copy."""
+        return int(sum(self.hidden))
+
+    @property
+    def current_range(self) -> tuple[float, float]:
+        """Currents (A) the model was identified on: the normalisation range of its current signal."""
+        nz = self.normalization
+        if self.kind == "inverse":
+            return float(nz.out_min), float(nz.out_max)
+        return float(nz.in_min[0]), float(nz.in_max[0])
+
+    def stepper(self, n: int) -> RNNStepper:
+        """A batched :class:`RNNStepper` of ``n`` copies."""
+        return RNNStepper(self, n)
+
     def set_theta(self, theta: np.ndarray) -> None:
         """Replace the parameters (same structure); resets the state."""
         theta = np.array(theta, dtype=float)
@@ -774,8 +791,13 @@ def resolve_model_path(path_or_name: str | Path) -> Path:
     return p
 
 
-def load_model(path_or_name: str | Path, ts: float | None = None) -> RNNModel:
+def load_model(path_or_name: str | Path, ts: float | None = None) -> Any:
     """Load and check a model file (or a shipped model by name, e.g. ``"forward"``, ``"inverse"``).
+
+    Returns an :class:`RNNModel` (format ``mrdamper-rnn``: the paper's Elman networks), a
+    :class:`~mr_env.plants.gated.GatedModel` (``mrdamper-gated``: the default forward model) or a
+    :class:`~mr_env.plants.gated.GatedInverse` (``mrdamper-gated-inverse``). All three have ``kind``,
+    ``ts``, ``current_range``, ``state_dim`` and ``stepper(n)`` (batched NumPy stepping).
 
     Args:
         path_or_name: a ``.json`` model file or the name of a shipped model.
@@ -794,4 +816,28 @@ def load_model(path_or_name: str | Path, ts: float | None = None) -> RNNModel:
         d = json.loads(text)
     except json.JSONDecodeError as exc:
         raise ValueError(f"model file {path}: not valid JSON ({exc.msg} at line {exc.lineno})") from None
+    if isinstance(d, dict) and d.get("format") in ("mrdamper-gated", "mrdamper-gated-inverse"):
+        from mr_env.plants.gated import INVERSE_FORMAT, GatedInverse, GatedModel
+
+        cls = GatedInverse if d["format"] == INVERSE_FORMAT else GatedModel
+        model = cls.from_dict(d, source=f"model file {path}")
+        if ts is not None and not math.isclose(float(ts), model.ts, rel_tol=TS_RTOL, abs_tol=0.0):
+            raise ValueError(
+                f"model file {path}: identified at ts = {model.ts:g} s but ts = {ts:g} s was requested; a recurrent "
+                "model only runs at the sample time it was identified at (identify a model at the requested ts, "
+                "or run at its ts)"
+            )
+        return model
     return RNNModel.from_dict(d, source=str(path), ts=ts)
+
+
+def check_current_range(model: Any, current_max: float, what: str = "model") -> None:
+    """``ValueError`` unless ``model`` was identified on currents covering [0, ``current_max``] A."""
+    lo, hi = model.current_range
+    if current_max > hi * (1 + 1e-9) or lo > 1e-9:
+        name = getattr(model, "source", None) or repr(model)
+        raise ValueError(
+            f"{what} {name} was identified on currents {lo:g}-{hi:g} A, which does not cover the env's "
+            f"current range 0-{current_max:g} A (current_max); use a model identified up to {current_max:g} A "
+            f"or current_max <= {hi:g}"
+        )
