@@ -208,6 +208,6 @@ def test_shipped_models_load(name: str) -> None:
     assert model.kind == name.split("-")[0]
     if name.endswith("elman"):  # the paper's networks
         assert model.hidden == ((10,) if model.kind == "forward" else (10, 10))
-    else:  # the gated hysteretic RNN (and its inverse): 24 hysteresis units
-        assert model.hidden == (24,)
+    else:  # the gated hysteretic RNN (and its inverse): 16 hysteresis units
+        assert model.hidden == (16,)
     assert "training" in model.metadata and "validation" in model.metadata

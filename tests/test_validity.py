@@ -44,9 +44,10 @@ def test_default_network_output_stays_in_its_envelope(excitation, current_max):
 
 @pytest.mark.parametrize("excitation", ["sine-0.131", "sine-0.524", "road"])
 def test_default_model_force_stays_in_its_envelope_at_one_amp(excitation):
-    """After G(s), 1 A: within the 50 N bound when the current switches every sample or every 10 ms.
-    Switching every 1 ms, G(s)'s own overshoot adds up to ~55 N (benchmarks/plant_validity.py): guarded
-    at 70 N so that a regression shows."""
+    """After G(s), 1 A, over these 0.4 s: within the 50 N bound when the current switches every sample or
+    every 10 ms; switching every 1 ms, G(s)'s own overshoot (the network's output stays inside, see above)
+    adds up to ~50 N, guarded at 70 N so that a regression shows. Over the benchmark's 1.5 s the worst
+    case is 63 N (sine 0.524 m/s, every 10 ms; benchmarks/plant_validity.py)."""
     r = envelope_excursion(HammersteinPlant(TS), make_motion(excitation), duration=0.4, holds=(1, 10, 100))
     print(f"{excitation}: {r}")
     assert r["1"]["worst"] < EXCURSION_BOUND and r["100"]["worst"] < EXCURSION_BOUND

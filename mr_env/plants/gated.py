@@ -62,22 +62,111 @@ N_BASIS = 3
 _Z_LIMIT = 1.0 - 1e-12
 
 
-def hysteresis_step(z: np.ndarray, v: np.ndarray, kappa: np.ndarray, beta: np.ndarray, ts: float, out=None):
-    """One sample of the hysteresis units: states ``z`` (…, H) under velocity ``v`` (…, 1) m/s held.
+def hysteresis_step(
+    z: np.ndarray,
+    v: np.ndarray,
+    kappa: np.ndarray,
+    beta: np.ndarray,
+    ts: float,
+    out: np.ndarray | None = None,
+    work: HysteresisWork | None = None,
+) -> np.ndarray:
+    """One sample of the hysteresis units: states ``z`` (n, H) under velocity ``v`` (n, 1) m/s held.
 
-    Returns the new states (written into ``out`` if given)."""
-    s = kappa * ts * (v - beta * z)
-    t = np.tanh(s)
-    grow = (z * s) >= 0.0
-    lin = z + s
-    # moving away from saturation: linear until z crosses 0, then the saturating branch from 0
-    crossed = lin * z < 0.0
-    lin = np.where(crossed, np.tanh(lin), lin)
-    new = np.where(grow, (z + t) / (1.0 + z * t), lin)
-    return np.clip(new, -_Z_LIMIT, _Z_LIMIT, out=out)
+    Exact for a held r = ẋ - β z: with s = κ Ts r, towards saturation (z s ≥ 0) z' = tanh(atanh z + s)
+    = (z + tanh s)/(1 + z tanh s); away from it z' = z + s, or tanh(z + s) once z has crossed 0. Written
+    without branches or masks (``np.where`` is slow on the env's hot path): the tanh argument is
+    z + s - [z s ≥ 0] z. ``work`` holds scratch buffers (no allocation per step). Returns the new states
+    (written into ``out`` if given)."""
+    w = work if work is not None else HysteresisWork(z.shape, kappa, beta, ts)
+    s, lin, arg, t, g, tmp, grow, cross = w.s, w.lin, w.arg, w.t, w.g, w.tmp, w.grow, w.cross
+    out = np.empty_like(z) if out is None else out
+    np.multiply(v, w.k_ts, out=s)
+    np.multiply(z, w.kb_ts, out=tmp)
+    s -= tmp  # s = κ Ts (ẋ - β z)
+    np.multiply(z, s, out=tmp)
+    np.greater_equal(tmp, 0.0, out=grow)
+    np.add(z, s, out=lin)
+    np.multiply(lin, z, out=tmp)
+    np.less(tmp, 0.0, out=cross)
+    np.multiply(grow, z, out=tmp)
+    np.subtract(lin, tmp, out=arg)  # s where growing, z + s where shrinking
+    np.tanh(arg, out=t)
+    np.multiply(z, t, out=tmp)
+    tmp += 1.0
+    np.add(z, t, out=g)
+    g /= tmp  # the growing branch
+    np.subtract(t, lin, out=tmp)
+    tmp *= cross
+    tmp += lin  # the shrinking branch: z + s, or tanh(z + s) past 0
+    np.subtract(g, tmp, out=g)
+    g *= grow
+    np.add(tmp, g, out=out)
+    return np.clip(out, -_Z_LIMIT, _Z_LIMIT, out=out)
 
 
-class GatedModel:
+class HysteresisWork:
+    """Scratch buffers and constants of :func:`hysteresis_step` for states of one shape."""
+
+    def __init__(self, shape: tuple[int, ...], kappa: np.ndarray, beta: np.ndarray, ts: float) -> None:
+        self.k_ts = np.asarray(kappa, float) * ts
+        self.kb_ts = self.k_ts * np.asarray(beta, float)
+        self.s, self.lin, self.arg, self.t, self.g, self.tmp = (np.empty(shape) for _ in range(6))
+        self.grow, self.cross = np.empty(shape, dtype=bool), np.empty(shape, dtype=bool)
+
+
+class _Sequences:
+    """What the gated models share: whole-sequence simulation through their stepper, and saving."""
+
+    def stepper(self, n: int) -> Any:  # pragma: no cover - overridden
+        raise NotImplementedError
+
+    def to_dict(self) -> dict[str, Any]:  # pragma: no cover - overridden
+        raise NotImplementedError
+
+    def simulate(self, inputs: np.ndarray) -> np.ndarray:
+        """Sequences (T, 3) or (T, n, 3) of the stepper's inputs -> outputs (T,) or (T, n), from rest
+        (a forward model: (i_k, x_{k+1}, ẋ_{k+1}) -> w_k; the inverse: (F_k, x_k, ẋ_k) -> current)."""
+        x = np.asarray(inputs, dtype=float)
+        squeeze = x.ndim == 2
+        x = x[:, None] if squeeze else x
+        out = self.stepper(x.shape[1]).simulate(x)
+        return out[:, 0] if squeeze else out
+
+    def save(self, path: str | Path) -> Path:
+        """Write the model file (JSON)."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(self.to_dict(), indent=1) + "\n")
+        return path
+
+
+class _Stepping:
+    """What the gated steppers share: running whole sequences (T, n, 3) from rest."""
+
+    n: int
+    inputs: np.ndarray
+
+    def reset(self, rows: np.ndarray | slice = slice(None)) -> None:  # pragma: no cover - overridden
+        raise NotImplementedError
+
+    def step(self) -> np.ndarray:  # pragma: no cover - overridden
+        raise NotImplementedError
+
+    def simulate(self, inputs: np.ndarray) -> np.ndarray:
+        """Run sequences ``inputs`` (T, n, 3) from rest through this stepper; outputs (T, n)."""
+        x = np.asarray(inputs, dtype=float)
+        if x.ndim != 3 or x.shape[1:] != (self.n, 3):
+            raise ValueError(f"inputs must have shape (T, {self.n}, 3), got {x.shape}")
+        self.reset()
+        out = np.empty(x.shape[:2])
+        for t in range(x.shape[0]):
+            self.inputs[...] = x[t]
+            out[t] = self.step()
+        return out
+
+
+class GatedModel(_Sequences):
     """A current-gated hysteretic RNN forward model in physical units (see the module docstring).
 
     Args:
@@ -186,8 +275,9 @@ class GatedModel:
         new = np.empty_like(z)
         dscale = 1.0 / (self.kappa * self.ts * self.scales["v"])
         out[0, :, : 2 * H] = 0.0  # at rest at t_0; z_k = cell(z_(k-1), ẋ_k), as the stepper
+        work = HysteresisWork(z.shape, self.kappa, self.beta, self.ts)
         for k in range(1, T):
-            hysteresis_step(z, v2[k][:, None], self.kappa, self.beta, self.ts, out=new)
+            hysteresis_step(z, v2[k][:, None], self.kappa, self.beta, self.ts, out=new, work=work)
             out[k, :, :H] = new
             out[k, :, H : 2 * H] = (new - z) * dscale
             z, new = new, z
@@ -226,13 +316,6 @@ class GatedModel:
         phi = self.features(np.broadcast_to(x, shape), np.broadcast_to(v, shape)).reshape((*shape, self.n_features))
         return self.gated_output(self.coefficients(phi), self.effective_current(np.broadcast_to(current, shape)))
 
-    def simulate(self, inputs: np.ndarray) -> np.ndarray:
-        """Stepper-convention sequences (T, n, 3) or (T, 3) of (i_k, x_{k+1}, ẋ_{k+1}) -> w_k, from rest."""
-        x = np.asarray(inputs, dtype=float)
-        squeeze = x.ndim == 2
-        x = x[:, None] if squeeze else x
-        out = self.stepper(x.shape[1]).simulate(x)
-        return out[:, 0] if squeeze else out
 
     # -- files -------------------------------------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
@@ -253,11 +336,6 @@ class GatedModel:
             "metadata": self.metadata,
         }
 
-    def save(self, path: str | Path) -> Path:
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(json.dumps(self.to_dict(), indent=1) + "\n")
-        return path
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any], source: str = "<dict>") -> GatedModel:
@@ -290,7 +368,7 @@ class GatedModel:
         return f"GatedModel(forward, {units}, eta={self.eta:.1f}/s, {lo:g}-{hi:g} A, ts={self.ts:g} s)"
 
 
-class GatedStepper:
+class GatedStepper(_Stepping):
     """Batched one-sample stepping of a :class:`GatedModel`, no allocation per step.
 
     Same interface as :class:`mr_env.plants.rnn.RNNStepper`: fill :attr:`inputs` (n, 3) with
@@ -317,7 +395,8 @@ class GatedStepper:
         self._Q = np.ascontiguousarray(np.hstack([Pn[:, :H] + Pn[:, H : 2 * H] * dscale, -Pn[:, H : 2 * H] * dscale]))
         self._Px = Pn[:, 2 * H] / s["x"]
         self._Pv = Pn[:, 2 * H + 1] / s["v"]
-        self._prod = np.zeros((self.n, N_BASIS, 2 * H))
+        self._v = np.zeros((self.n, 1))
+        self._work = HysteresisWork((self.n, H), model.kappa, model.beta, model.ts)
         self._inv_is = 1.0 / s["current"]
         self._rho = model.rho
         self._u = np.zeros(self.n)
@@ -338,15 +417,16 @@ class GatedStepper:
         """Advance every copy one sample on :attr:`inputs`; returns w (n,) in N (an internal buffer)."""
         inp = self.inputs
         i, x, v = inp[:, 0], inp[:, 1], inp[:, 2]
+        self._v[:, 0] = v
         # coil lag: u_{k+1} = ρ u_k + (1 - ρ) i_k
         self._u -= i
         self._u *= self._rho
         self._u += i
         self._zold[...] = self._z
-        hysteresis_step(self._zold, v[:, None], self._kappa, self._beta, self._ts, out=self._z)
+        hysteresis_step(self._zold, self._v, self._kappa, self._beta, self._ts, out=self._z, work=self._work)
         coef, tmp = self._coef, self._tmp
-        np.multiply(self._zz[:, None, :], self._Q, out=self._prod)
-        np.add.reduce(self._prod, 2, None, coef)
+        # a = [z_new | z_old] Q^T: einsum's own loop (no BLAS), so a row's sum is the same at any batch size
+        np.einsum("nk,jk->nj", self._zz, self._Q, out=coef)
         np.multiply(x[:, None], self._Px, out=tmp)
         coef += tmp
         np.multiply(v[:, None], self._Pv, out=tmp)
@@ -393,17 +473,6 @@ class GatedStepper:
         self._z[rows] = state[:, : self._H]
         self._u[rows] = state[:, self._H]
 
-    def simulate(self, inputs: np.ndarray) -> np.ndarray:
-        """Run sequences ``inputs`` (T, n, 3) from rest through this stepper; output w (T, n)."""
-        x = np.asarray(inputs, dtype=float)
-        if x.ndim != 3 or x.shape[1:] != (self.n, 3):
-            raise ValueError(f"inputs must have shape (T, {self.n}, 3), got {x.shape}")
-        self.reset()
-        out = np.empty(x.shape[:2])
-        for t in range(x.shape[0]):
-            self.inputs[...] = x[t]
-            out[t] = self.step()
-        return out
 
 
 def _solve_current(coef: np.ndarray, w: np.ndarray, inv_is: float, current_max: float) -> np.ndarray:
@@ -428,7 +497,7 @@ def _solve_current(coef: np.ndarray, w: np.ndarray, inv_is: float, current_max: 
 INVERSE_FORMAT = "mrdamper-gated-inverse"
 
 
-class GatedInverse:
+class GatedInverse(_Sequences):
     """The inverse model matched to a :class:`GatedModel`: (force N, x m, ẋ m/s) -> coil current (A).
 
     For a constant effective current c = u / i_s the forward model's force is F = G*a0 + c G*a1 + c² G*a2
@@ -493,13 +562,6 @@ class GatedInverse:
     def stepper(self, n: int) -> GatedInverseStepper:
         return GatedInverseStepper(self, n)
 
-    def simulate(self, inputs: np.ndarray) -> np.ndarray:
-        """Sequences (T, 3) or (T, n, 3) of (F_k, x_k, ẋ_k) -> current (T,) or (T, n), from rest."""
-        x = np.asarray(inputs, dtype=float)
-        squeeze = x.ndim == 2
-        x = x[:, None] if squeeze else x
-        out = self.stepper(x.shape[1]).simulate(x)
-        return out[:, 0] if squeeze else out
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -513,11 +575,6 @@ class GatedInverse:
             "metadata": self.metadata,
         }
 
-    def save(self, path: str | Path) -> Path:
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(json.dumps(self.to_dict(), indent=1) + "\n")
-        return path
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any], source: str = "<dict>") -> GatedInverse:
@@ -543,7 +600,7 @@ class GatedInverse:
         return f"GatedInverse(hold_force={self.hold_force:g} N, 0-{self.current_max:g} A, {self.forward!r})"
 
 
-class GatedInverseStepper:
+class GatedInverseStepper(_Stepping):
     """Batched stepping of a :class:`GatedInverse`: fill :attr:`inputs` (n, 3) with (F_k, x_k, ẋ_k), then
     :meth:`step` gives the current (n,) in A. State per copy: [z (H), G(s) states of a0, a1, a2 (6), u]."""
 
@@ -603,13 +660,3 @@ class GatedInverseStepper:
         self._g.z[self._g_rows(rows)] = gz
         self._u[rows] = state[:, H + 2 * N_BASIS]
 
-    def simulate(self, inputs: np.ndarray) -> np.ndarray:
-        x = np.asarray(inputs, dtype=float)
-        if x.ndim != 3 or x.shape[1:] != (self.n, 3):
-            raise ValueError(f"inputs must have shape (T, {self.n}, 3), got {x.shape}")
-        self.reset()
-        out = np.empty(x.shape[:2])
-        for t in range(x.shape[0]):
-            self.inputs[...] = x[t]
-            out[t] = self.step()
-        return out
