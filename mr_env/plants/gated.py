@@ -316,7 +316,6 @@ class GatedModel(_Sequences):
         phi = self.features(np.broadcast_to(x, shape), np.broadcast_to(v, shape)).reshape((*shape, self.n_features))
         return self.gated_output(self.coefficients(phi), self.effective_current(np.broadcast_to(current, shape)))
 
-
     # -- files -------------------------------------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -335,7 +334,6 @@ class GatedModel(_Sequences):
             "linear_block": self.linear_block,
             "metadata": self.metadata,
         }
-
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any], source: str = "<dict>") -> GatedModel:
@@ -474,7 +472,6 @@ class GatedStepper(_Stepping):
         self._u[rows] = state[:, self._H]
 
 
-
 def _solve_current(coef: np.ndarray, w: np.ndarray, inv_is: float, current_max: float) -> np.ndarray:
     """Per row, the u in [0, current_max] minimising |a0 + a1 c + a2 c² - w| (c = u inv_is)."""
     a0, a1, a2 = coef[0], coef[1], coef[2]
@@ -562,7 +559,6 @@ class GatedInverse(_Sequences):
     def stepper(self, n: int) -> GatedInverseStepper:
         return GatedInverseStepper(self, n)
 
-
     def to_dict(self) -> dict[str, Any]:
         return {
             "format": INVERSE_FORMAT,
@@ -574,7 +570,6 @@ class GatedInverse(_Sequences):
             "forward": self.forward.to_dict(),
             "metadata": self.metadata,
         }
-
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any], source: str = "<dict>") -> GatedInverse:
@@ -659,4 +654,3 @@ class GatedInverseStepper(_Stepping):
         gz = state[:, H : H + 2 * N_BASIS].reshape(m, N_BASIS, 2).transpose(1, 0, 2).reshape(-1, 2)
         self._g.z[self._g_rows(rows)] = gz
         self._u[rows] = state[:, H + 2 * N_BASIS]
-
