@@ -11,7 +11,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from mr_env.episode import EpisodeSignals
+from mr_env.episode import EpisodeSignals, check_episode_memory
 from mr_env.plants import Plant, PlantVariation, make_plant, make_variation
 from mr_env.plants.base import check_current_max
 from mr_env.signals import SignalLike, make_disturbance, make_excitation, make_reference
@@ -79,6 +79,7 @@ class EnvConfig:
         self.n_steps = int(round(self.duration / self.ts))
         if self.n_steps < 1:
             raise ValueError(f"duration ({duration} s) must be at least one sample time ts ({ts} s)")
+        check_episode_memory(self.n_steps + 1, 1, f"duration {duration:g} s at ts {ts:g} s: ")
         if force_noise_std < 0 or not math.isfinite(force_noise_std):
             raise ValueError(f"force_noise_std must be a finite number >= 0 N, got {force_noise_std!r}")
         self.force_noise_std = float(force_noise_std)

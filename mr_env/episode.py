@@ -21,6 +21,8 @@ not projected.
 from __future__ import annotations
 
 import copy
+import os
+import warnings
 from typing import Any
 
 import numpy as np
@@ -47,6 +49,56 @@ def _derivatives(y: np.ndarray, ts: float) -> tuple[np.ndarray, np.ndarray]:
     """Central-difference first and second derivatives along the last axis (one-sided at the ends)."""
     dy = np.gradient(y, ts, axis=-1)
     return dy, np.gradient(dy, ts, axis=-1)
+
+
+#: Bytes per sample and row of an episode (the SERIES arrays, the hidden current, the band's offline
+#: responses at 0 A / I_max / hidden current with their motion and δ copies): a bound for the check below.
+_BYTES_PER_SAMPLE_ROW = 8 * (len(SERIES) + 16)
+
+
+def machine_memory() -> int | None:
+    """Physical memory of this machine in bytes (None where the OS does not say)."""
+    try:
+        return int(os.sysconf("SC_PHYS_PAGES")) * int(os.sysconf("SC_PAGE_SIZE"))
+    except (AttributeError, ValueError, OSError):
+        return None
+
+
+def check_episode_memory(n_samples: int, n_rows: int, what: str = "") -> None:
+    """``ValueError`` if an episode of ``n_samples`` samples and ``n_rows`` rows needs more memory than the
+    machine has, naming the size needed (checked before anything is allocated)."""
+    need = float(n_samples) * float(n_rows) * _BYTES_PER_SAMPLE_ROW
+    have = machine_memory()
+    if have is not None and need > have:
+        raise ValueError(
+            f"{what}the episode arrays would need about {need / 2**30:.3g} GiB ({n_rows} row(s) × {n_samples} "
+            f"samples × {_BYTES_PER_SAMPLE_ROW} B) but this machine has {have / 2**30:.3g} GiB: shorten duration, "
+            "raise ts or use fewer envs"
+        )
+
+
+_WARNED_RANGES: set[tuple] = set()
+
+
+def warn_motion_range(plant: Any, v: np.ndarray) -> None:
+    """Warn once per (model, range) when the piston velocity leaves the range the plant's model was
+    identified on (``plant.velocity_range``, m/s; plants without one are not checked)."""
+    limit = getattr(plant, "velocity_range", None)
+    if limit is None or not v.size:
+        return
+    peak = float(np.max(np.abs(v)))
+    if peak <= 1.05 * limit:
+        return
+    key = (getattr(plant, "model_name", type(plant).__name__), round(limit, 4))
+    if key in _WARNED_RANGES:
+        return
+    _WARNED_RANGES.add(key)
+    warnings.warn(
+        f"the piston velocity reaches {peak:.3g} m/s, outside the 0-{limit:.3g} m/s range the plant's model "
+        f"{key[0]} was identified on: its forces there are an extrapolation (warned once)",
+        RuntimeWarning,
+        stacklevel=3,
+    )
 
 
 class EpisodeSignals:
@@ -93,6 +145,7 @@ class EpisodeSignals:
                 "('hammerstein' or 'rig'); this plant has none"
             )
         self.feasible = bool(feasible) and self.has_band and not self.reachable
+        check_episode_memory(t.size, n)
         self.components = [self._per_row(c) for c in (reference, disturbance, excitation)]
         self._shared: dict[int, tuple[np.ndarray, ...]] = {}
         for name in SERIES:
@@ -149,6 +202,7 @@ class EpisodeSignals:
             self.reference_raw[rows], self.reference_rate[rows], self.reference_acc[rows] = ref[0], ref[1], ref[2]
         self.delta[rows] = self._rows_of(dists, rows, "disturbance")[0]
         self.x[rows], self.v[rows] = self._rows_of(excs, rows, "excitation")[:2]
+        warn_motion_range(self.plant, self.v[rows])
         self.reference[rows] = self.reference_raw[rows]
         self.band_low[rows], self.band_high[rows] = -np.inf, np.inf
         self.infeasible[rows] = 0.0

@@ -102,6 +102,12 @@ class HammersteinPlant(CurrentPlant):
             raise ValueError(f"HammersteinPlant needs a forward model (current, x, v -> force); got {forward!r}")
         check_current_range(forward, self.current_max, "forward model")
         self.model = forward
+        #: the largest piston velocity (m/s) in the model's training data, if its file records one: the env
+        #: warns once when an episode's motion goes beyond it (extrapolation)
+        training = forward.metadata.get("training") or {}
+        vmax = training.get("max_velocity") if isinstance(training, dict) else None
+        self.velocity_range = float(vmax) if isinstance(vmax, (int, float)) else None
+        self.model_name = Path(forward.source).name if forward.source else repr(forward)
         if linear is None:
             linear = LinearBlockParams(**forward.linear_block) if forward.linear_block else LinearBlockParams()
         self.linear_params = linear
