@@ -1,4 +1,6 @@
-"""Elman-type recurrent networks in NumPy: the Hammerstein model's nonlinear block and the inverse model.
+"""Elman-type recurrent networks in NumPy: the paper's structure for the Hammerstein model's nonlinear block
+and the inverse model (shipped as ``forward-elman`` / ``inverse-elman``; the default models are the gated
+hysteretic RNN of :mod:`mr_env.plants.gated`, which :func:`load_model` also loads).
 
 Structure (paper Sec. II-B, Fig. 7, and Sec. III-A). Every hidden layer ``l`` is fed by its input (the
 normalised model inputs for layer 1, the present output of layer ``l-1`` otherwise) *and its own output at
