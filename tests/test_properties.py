@@ -74,13 +74,14 @@ def make_single(kw):
 
 
 def rollout(env, seed: int, acts: np.ndarray):
+    """Reset with ``seed`` and step ``acts`` until any row's episode ends; (observations, rewards)."""
     obs, _ = env.reset(seed=seed)
     out, rewards = [obs], []
     for a in acts:
         obs, r, term, trunc, _ = env.step(a)
         out.append(obs)
         rewards.append(r)
-        if term or trunc:
+        if np.any(term | trunc):
             break
     return np.array(out), np.array(rewards, dtype=float)
 
@@ -113,15 +114,7 @@ def test_vector_row_equals_the_single_env_seeded_s_plus_i(kw, n, kind, seed):
         return
     venv = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="vector_entry_point", **kw)
     acts = actions(kind, np.random.default_rng(seed), (STEPS, n, 1))
-    vobs, _ = venv.reset(seed=seed)
-    vall, vrew = [vobs], []
-    for a in acts:
-        vobs, r, term, trunc, _ = venv.step(a)
-        vall.append(vobs)
-        vrew.append(r)
-        if np.any(term | trunc):
-            break
-    vall, vrew = np.array(vall), np.array(vrew, dtype=float)
+    vall, vrew = rollout(venv, seed, acts)
     for o in vall:
         check_in_space(venv.single_observation_space, o)
     for i in range(n):
