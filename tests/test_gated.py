@@ -206,3 +206,14 @@ def test_fit_recovers_the_rig_and_the_inverse_round_trips(rig_tests):
     inverse, irec = fit_inverse(model, const, hold_grid=(50.0, 200.0), progress=False)
     errs = inverse_errors(inverse, const)
     assert np.sqrt(np.mean([e[0] ** 2 for e in errs])) < 0.15, irec
+
+
+def test_env_refuses_a_model_whose_range_does_not_cover_current_max():
+    """Through gym.make: the paper's Elman network was identified on 0-1 A."""
+    import gymnasium as gym
+
+    import mr_env  # noqa: F401
+
+    with pytest.raises(ValueError, match=r"forward-elman\.json.*0-1 A.*0-2 A"):
+        gym.make("MRDamperForceTracking-v0", current_max=2.0, plant_kwargs={"model": "forward-elman"})
+    assert gym.make("MRDamperForceTracking-v0", current_max=2.0).unwrapped.current_max == 2.0
