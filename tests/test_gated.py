@@ -217,3 +217,34 @@ def test_env_refuses_a_model_whose_range_does_not_cover_current_max():
     with pytest.raises(ValueError, match=r"forward-elman\.json.*0-1 A.*0-2 A"):
         gym.make("MRDamperForceTracking-v0", current_max=2.0, plant_kwargs={"model": "forward-elman"})
     assert gym.make("MRDamperForceTracking-v0", current_max=2.0).unwrapped.current_max == 2.0
+
+
+def test_inverse_state_round_trip_and_reset_rows():
+    """The controllers keep the inverse's state in their SB3 state array: get/set_state must carry it."""
+    inv = GatedInverse(small_model(), 100.0, current_max=2.0)
+    x, v = motion(0.262, 600)
+    rng = np.random.default_rng(4)
+    f = rng.uniform(-1500, 1500, (600, 3))
+    inputs = np.stack([f, np.tile(x[1:, None], 3), np.tile(v[1:, None], 3)], axis=-1)
+    st = inv.stepper(3)
+    for k in range(300):
+        st.inputs[...] = inputs[k]
+        st.step()
+    state = np.empty((3, inv.state_dim))
+    st.get_state(state)
+    rest = []
+    for k in range(300, 600):
+        st.inputs[...] = inputs[k]
+        rest.append(st.step().copy())
+    other = inv.stepper(3)
+    other.set_state(state)
+    again = []
+    for k in range(300, 600):
+        other.inputs[...] = inputs[k]
+        again.append(other.step().copy())
+    np.testing.assert_array_equal(np.array(again), np.array(rest))
+    assert np.all((np.array(rest) >= 0) & (np.array(rest) <= 2.0))
+    other.reset(np.array([1]))
+    after = np.empty_like(state)
+    other.get_state(after)
+    assert np.all(after[1] == 0.0) and np.any(after[0] != 0.0)
