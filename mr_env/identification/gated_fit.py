@@ -14,8 +14,9 @@ Recipe (the reasons are in ``mr_env/models/README.md``):
    a grid (``eta_grid``, ``mrdamper identify --eta 160,190,220``), η is chosen by the force RMSE on the
    validation tests whose current varies slowly (``meta["family"] == "varying"``; all validation tests
    where no family is recorded). The data cannot separate the coil lag from G(s)'s own 1.2 ms delay: on
-   the rig's data that scan prefers 220 1/s by RMSE (16.2 against 17.1 N), which shortens the model's
-   current-step response and widens its envelope excursions under fast switching (58 against 51 N),
+   the rig's data the scan over 160/190/220 1/s prefers 220 by RMSE (16.4 against 17.3 N at 190), which
+   shortens the model's current-step response (12.2 against the rig's 13.0 ms) and widens its envelope
+   excursions under fast switching (74 against 63 N at 1 A, ``benchmarks/plant_validity.py``'s 1.5 s runs),
    so the shipped model keeps the physical constant.
    The controller tests weigh ``controller_weight`` (0.3) each in the least squares: the memory cannot
    follow the rig's current-dependent knee after a switch (see ``mr_env/models/README.md``), and at full
