@@ -44,9 +44,9 @@ from mr_env.plants.linear_block import LinearBlock, LinearBlockParams
 DEFAULT_SCALES = {"x": 0.037, "v": 0.524, "current": 2.0, "force": 1000.0}
 #: Flip rates (1/m) and relaxation speeds (m/s) of the default bank (the rig's Bouc–Wen unit lies inside:
 #: A / z_max ≈ 8600 1/m and α z_max / (c0 + c1) ≈ 0.012 m/s). The slowest unit relaxes at κ β = 14 1/s
-#: once the piston stops (with β down to 0.003 m/s, 4.5 1/s: 16 N left 0.2 s after a stop at 2 A). 16 units:
-#: 24 (6 κ × 4 β) gave 17.6 N instead of 18.3 N max error at 0.131 m/s (whole validation tests after 0.05 s)
-#: for 1.4× the batched step time, 12 gave 25.9 N.
+#: once the piston stops (a bank down to β = 0.003 m/s relaxes at 4.5 1/s and leaves more force after a stop).
+#: Other banks: ``mrdamper identify data.npz --kappa ... --beta ...``, then ``benchmarks/identification.py``
+#: and ``benchmarks/plant_validity.py --models FILE``; a denser bank fits little better and steps slower.
 DEFAULT_KAPPA = (2000.0, 4000.0, 8000.0, 16000.0)
 DEFAULT_BETA = (0.007, 0.012, 0.02, 0.03)
 #: The coil-lag rate: Spencer et al.'s 190 1/s unless a grid is given (see the module docstring, step 3).

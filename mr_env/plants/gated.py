@@ -7,13 +7,14 @@
 
 The paper (Sec. II-B, Fig. 7) feeds current, displacement and velocity into one Elman layer. Under the
 time-varying currents a controller commands, that network drives its context state with the current and
-leaves the envelope a damper can produce (1.5 kN outside it, 1.2 kN at rest); a torch-trained Elman layer
-with the structure below but tanh context units reached only 100 N validation RMSE in 6 minutes
-(``mr_env/models/README.md``). This model keeps the paper's layout — a recurrent hidden layer whose units
-feed back their own previous state, then a linear output, then G(s) — and changes what physics says:
+leaves the envelope a damper can produce (1.6 kN outside it, 1.2 kN at rest: ``benchmarks/plant_validity.py
+--models forward-elman``); an Elman layer with tanh context units in place of the hysteresis units below,
+trained in torch, stayed far from the paper's targets (``mr_env/models/README.md``). This model keeps the
+paper's layout — a recurrent hidden layer whose units feed back their own previous state, then a linear
+output, then G(s) — and changes what physics says:
 
 * **The coil lag** is an explicit first-order block in front (the modified Bouc–Wen model's
-  u̇ = -η (u - i), η identified from the data), exact for a held current:
+  u̇ = -η (u - i); η = 190 1/s by default, or chosen from a grid on the data), exact for a held current:
   u_{k+1} = ρ u_k + (1 - ρ) i_k, ρ = exp(-η Ts). u stays inside [0, I_max] whatever i does.
 * **The recurrent layer's units are hysteresis operators** driven by the piston motion only. Unit j has
   a state z_j ∈ (-1, 1), a flip rate κ_j (1/m) and a relaxation speed β_j (m/s); with r = ẋ - β_j z_j it
@@ -52,7 +53,7 @@ from typing import Any
 
 import numpy as np
 
-from mr_env.plants.rnn import SignalSpec
+from mr_env.plants.rnn import SignalSpec, file_header
 
 FORMAT = "mrdamper-gated"
 FORMAT_VERSION = 1
@@ -319,12 +320,7 @@ class GatedModel(_Sequences):
     # -- files -------------------------------------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
         return {
-            "format": FORMAT,
-            "format_version": FORMAT_VERSION,
-            "kind": self.kind,
-            "ts": self.ts,
-            "inputs": [{"name": s.name, "unit": s.unit} for s in self.inputs],
-            "output": {"name": self.output.name, "unit": self.output.unit},
+            **file_header(FORMAT, FORMAT_VERSION, self),
             "current_range": list(self.current_range),
             "scales": self.scales,
             "eta": self.eta,

@@ -508,6 +508,18 @@ class RNNStepper:
         return out
 
 
+def file_header(fmt: str, version: int, model: Any) -> dict[str, Any]:
+    """The fields every model file starts with: format, version, kind, ts, inputs and output (name, unit)."""
+    return {
+        "format": fmt,
+        "format_version": version,
+        "kind": model.kind,
+        "ts": model.ts,
+        "inputs": [{"name": s.name, "unit": s.unit} for s in model.inputs],
+        "output": {"name": model.output.name, "unit": model.output.unit},
+    }
+
+
 # --------------------------------------------------------------------------------------------------------
 # the model in physical units
 @dataclass(frozen=True)
@@ -635,12 +647,7 @@ class RNNModel:
         layers, wo, bo = self.net.unpack(self.theta)
         nz = self.normalization
         return {
-            "format": FORMAT,
-            "format_version": FORMAT_VERSION,
-            "kind": self.kind,
-            "ts": self.ts,
-            "inputs": [{"name": s.name, "unit": s.unit} for s in self.inputs],
-            "output": {"name": self.output.name, "unit": self.output.unit},
+            **file_header(FORMAT, FORMAT_VERSION, self),
             "hidden": list(self.hidden),
             "structure": (
                 "Elman: h_l[t] = tanh(W_l in_l[t] + U_l h_l[t-1] + b_l), in_1 = mapminmax(inputs), "
