@@ -1,98 +1,210 @@
-"""The cascade controller on the Hammerstein plant: the issue's accuracy target, where the error sits, and
-the gain sweep behind the defaults; plus two checks of the shipped forward model the figures depend on.
+"""The cascade controller against every baseline on the whole scenario set, and the gain sweep behind its
+defaults.
 
-* target: paper sine (2.5 kN, 8 Hz) made feasible, 0.131 m/s sine excitation, paper δ — RMSE of
-  e = F*_feasible - F after 0.1 s below 40 N; also the RMSE away from the velocity reversals
-  (|ẋ| > 10 % of its maximum) and the same at 0.524 m/s;
-* gain sweep: c = m and ω_o of :class:`controllers.cascade.CascadePolicy` (defaults c = m = 2000 1/s,
-  ω_o = 5000 rad/s; 6000/20000 is the linear-block tuning);
-* model checks: the forward model's force with the piston at rest (0 A and 1 A), and the fraction of a
-  reachable reference outside the 0 A / I_max band at I_max = 1 A and 2 A (identified on 0-1 A only).
+Scenarios: ``mrdamper evaluate``'s defaults (plants hammerstein, rig × references sine, reachable ×
+excitations sine-0.131, road; paper δ; no variation) and the sweep set (plants hammerstein, rig ×
+excitations sine-0.052 … sine-0.524, road × variations none, temperature, degradation; reachable references).
 
-    python benchmarks/cascade.py --json results/cascade.json
+* ``--table`` (default): every policy of ``mrdamper evaluate`` (and ``cascade-paper``) on every scenario;
+  prints per scenario the cascade's RMSE, the best baseline's, whether the cascade lost, the paper's
+  structure (``cascade-paper``) beside them, and the targets:
+  ≤ 40 N on hammerstein/sine/sine-0.131/paper (goal 20), ≤ 10 N on every reachable scenario, ≤ 1.5× its
+  nominal RMSE under temperature or degradation; then the count of scenarios lost.
+* ``--sweep N``: Optuna (TPE) over the cascade's per-sample gains (c·ts, m·ts, ω_o·ts, ω_i·ts) and its
+  hold force D per A, on the same scenarios (shorter episodes, one seed); the objective is the geometric
+  mean of the RMSE over the scenarios, so no single scenario is tuned for. ``--storage`` takes a journal
+  file or any Optuna RDB URL.
+
+    python benchmarks/cascade.py --json results/cascade.json            # the table (about 10 min, 2 jobs)
+    python benchmarks/cascade.py --sweep 16 --duration 0.6 --seeds 1    # the sweep (about 8 min)
 """
 
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
+import math
+import sys
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
+from typing import Any
 
-import gymnasium as gym
 import numpy as np
 
-import mr_env
-from controllers.cascade import CascadePolicy
-from controllers.evaluate import run_policy
+from controllers.cascade import C_TS, M_TS, OMEGA_I_TS, OMEGA_O_TS
+from controllers.cascade import HOLD_FORCE_PER_A as HOLD
+from controllers.evaluate import EXCITATIONS, Scenario, episode_metrics, make_policy, run_policy
 
-TARGET_RMSE = 40.0  # N, the forward model's own accuracy (issue 4)
-SETTLE = 0.1  # s
+TARGET_SINE = 40.0  # N, hammerstein/sine/sine-0.131/paper (goal 20)
+TARGET_REACHABLE = 10.0  # N, every reachable-reference scenario
+TARGET_VARIATION = 1.5  # × the nominal RMSE, under temperature or degradation
+#: the baselines the cascade must beat (``mrdamper evaluate``'s), and the paper's structure shown beside them
+BASELINES = ("clipped-optimal", "inverse", "pid", "passive-off", "passive-on")
+VARIANTS = ("cascade-paper",)
 
 
-def cascade_errors(v_max: float = 0.131, **gains: float) -> dict[str, float]:
-    """RMSE (N) after SETTLE, overall and away from velocity reversals, for one episode (seed 0)."""
-    venv = gym.make_vec(mr_env.ENV_ID, num_envs=1, excitation_kwargs={"v_max": v_max})
-    ep = run_policy(venv, CascadePolicy.from_env(venv, **gains))
-    e = (ep.reference - ep.force)[:, 0]
-    v = ep.velocity[:, 0]
-    m = ep.t >= SETTLE
-    away = m & (np.abs(v) > 0.1 * np.abs(v).max())
-    return {
-        "rmse": float(np.sqrt(np.mean(e[m] ** 2))),
-        "rmse_away_from_reversals": float(np.sqrt(np.mean(e[away] ** 2))),
+def scenarios() -> list[Scenario]:
+    """The evaluate defaults, then the sweep set (duplicates dropped)."""
+    defaults = itertools.product(
+        ("hammerstein", "rig"), ("sine", "reachable"), ("sine-0.131", "road"), ["paper"], ["none"]
+    )
+    sweep = itertools.product(
+        ("hammerstein", "rig"), ["reachable"], list(EXCITATIONS), ["paper"], ("none", "temperature", "degradation")
+    )
+    return list(dict.fromkeys(Scenario(*s) for s in itertools.chain(defaults, sweep)))
+
+
+def rmse(scenario: Scenario, policy: str, seeds: int, duration: float, gains: dict[str, float] | None = None) -> float:
+    """Mean over seeds of the RMSE (N) after 0.1 s of ``policy`` on ``scenario``."""
+    import gymnasium as gym
+
+    import mr_env
+    from controllers.cascade import CascadePolicy
+
+    venv = gym.make_vec(mr_env.ENV_ID, num_envs=seeds, **scenario.env_kwargs(duration))
+    pol = CascadePolicy.from_env(venv, **gains) if gains is not None else make_policy(policy, venv)
+    rows = episode_metrics(run_policy(venv, pol), 0.1, venv.current_max)
+    venv.close()
+    return float(np.mean([r["rmse"] for r in rows]))
+
+
+def _job(args: tuple) -> float:
+    return rmse(*args)
+
+
+def run_all(jobs: list[tuple], workers: int) -> list[float]:
+    if workers <= 1:
+        return [_job(j) for j in _progress(jobs)]
+    with ProcessPoolExecutor(workers) as pool:
+        return list(_progress(pool.map(_job, jobs), total=len(jobs)))
+
+
+def _progress(it: Any, total: int | None = None) -> Any:
+    from tqdm.auto import tqdm
+
+    return tqdm(it, total=total, file=sys.stderr, leave=False, unit="run")
+
+
+def table(args: argparse.Namespace) -> dict[str, Any]:
+    """Run every policy on every scenario, then :func:`report`."""
+    scen = scenarios()[: args.limit]
+    policies = ("cascade", *BASELINES, *VARIANTS)
+    jobs = [(s, p, args.seeds, args.duration, None) for s in scen for p in policies]
+    values = iter(run_all(jobs, args.jobs))
+    measured = [{p: next(values) for p in policies} for _ in scen]
+    out = report(scen, measured)
+    return {"seeds": args.seeds, "duration_s": args.duration, **out}
+
+
+def report(scen: list[Scenario], measured: list[dict[str, float]]) -> dict[str, Any]:
+    """Print the table of RMSE per scenario (cascade, best baseline, the paper's structure, the targets) and
+    return its rows, the scenarios lost and the targets missed."""
+    rows = []
+    for s, r in zip(scen, measured, strict=True):
+        best = min(BASELINES, key=lambda p: r[p])
+        rows.append({"scenario": s.name, "rmse": r, "best_baseline": best, "lost": r["cascade"] > r[best]})
+    nominal = {
+        (s.plant, s.excitation): row["rmse"]["cascade"]
+        for s, row in zip(scen, rows, strict=True)
+        if s.reference == "reachable" and s.variation == "none"
     }
+    print("RMSE after 0.1 s (N), mean over seeds")
+    head = f"{'scenario':52s} {'cascade':>8s} {'best baseline':>24s}  lost  {'paper':>7s}  targets"
+    print(head + "\n" + "-" * len(head))
+    missed = []
+    for s, row in zip(scen, rows, strict=True):
+        cas, best = row["rmse"]["cascade"], row["best_baseline"]
+        checks = []
+        if s.reference == "reachable":
+            checks.append(("≤ 10 N", cas <= TARGET_REACHABLE))
+            if s.variation != "none" and (s.plant, s.excitation) in nominal:
+                ratio = cas / nominal[(s.plant, s.excitation)]
+                row["variation_ratio"] = ratio
+                checks.append((f"{ratio:.2f}× nominal ≤ 1.5", ratio <= TARGET_VARIATION))
+        if (s.plant, s.reference, s.excitation) == ("hammerstein", "sine", "sine-0.131"):
+            checks.append(("≤ 40 N", cas <= TARGET_SINE))
+        row["targets"] = {name: ok for name, ok in checks}
+        missed += [f"{s.name}: {name}" for name, ok in checks if not ok]
+        text = ", ".join(f"{name} {'met' if ok else 'NOT met'}" for name, ok in checks)
+        paper = row["rmse"].get("cascade-paper", float("nan"))
+        lost = "LOST" if row["lost"] else "    "
+        print(f"{s.name:52s} {cas:8.1f} {best:>15s} {row['rmse'][best]:8.1f}  {lost}  {paper:7.1f}  {text}")
+    lost = sum(r["lost"] for r in rows)
+    behind = [r["scenario"] for r in rows if r["rmse"]["cascade"] > r["rmse"].get("cascade-paper", float("inf"))]
+    print(f"\nscenarios lost to a baseline: {lost} of {len(rows)}; targets missed: {len(missed)}")
+    for m in missed:
+        print(f"  {m}")
+    print(f"scenarios where the paper's structure (cascade-paper) is better: {len(behind)}")
+    for name in behind:
+        print(f"  {name}")
+    return {"rows": rows, "lost": lost, "missed": missed, "paper_better": behind}
 
 
-def rest_force(current_frac: float) -> float:
-    """Force (N) after 0.2 s at a constant current with the piston at rest (no excitation, no δ)."""
-    env = gym.make(mr_env.ENV_ID, excitation="none", disturbance="none", duration=0.2)
-    env.reset(seed=0)
-    action = np.array([2.0 * current_frac - 1.0])
-    info = {}
-    for _ in range(env.unwrapped.n_steps):
-        *_, info = env.step(action)
-    return float(info["force"])
+def sweep(args: argparse.Namespace) -> dict[str, Any]:
+    import optuna
 
+    scen = scenarios()[: args.limit]
 
-def reachable_infeasible(current_max: float) -> float:
-    """Infeasible fraction of a reachable reference (seed 0, 1.5 s) at ``current_max`` (A)."""
-    env = gym.make(mr_env.ENV_ID, reference="reachable", current_max=current_max)
-    return float(env.reset(seed=0)[1]["infeasible_fraction"])
+    def objective(trial: optuna.Trial) -> float:
+        gains_ts = {
+            "c": trial.suggest_float("c_ts", 0.03, 0.4, log=True),
+            "m": trial.suggest_float("m_ts", 0.03, 0.4, log=True),
+            "omega_o": trial.suggest_float("omega_o_ts", 0.03, 1.0, log=True),
+            "inner_bandwidth": trial.suggest_float("omega_i_ts", 0.05, 3.0, log=True),
+        }
+        hold = trial.suggest_float("hold_force_per_A", 30.0, 1000.0, log=True)
+        jobs = []
+        for s in scen:
+            ts = 1e-4  # every scenario runs at the env's default ts
+            gains = {k: v / ts for k, v in gains_ts.items()}
+            gains["hold_force"] = hold  # I_max = 1 A in every scenario
+            jobs.append((s, "cascade", args.seeds, args.duration, gains))
+        values = run_all(jobs, args.jobs)
+        return float(math.exp(np.mean(np.log(np.maximum(values, 1e-6)))))
+
+    storage = args.storage
+    if storage and "://" not in storage:
+        from optuna.storages import JournalStorage
+        from optuna.storages.journal import JournalFileBackend
+
+        storage = JournalStorage(JournalFileBackend(storage))
+    study = optuna.create_study(
+        study_name="cascade", storage=storage, load_if_exists=True, sampler=optuna.samplers.TPESampler(seed=0)
+    )
+    if not study.trials:  # start from the defaults
+        study.enqueue_trial(
+            {"c_ts": C_TS, "m_ts": M_TS, "omega_o_ts": OMEGA_O_TS, "omega_i_ts": OMEGA_I_TS, "hold_force_per_A": HOLD}
+        )
+    study.optimize(objective, n_trials=args.sweep)
+    print("trials (geometric-mean RMSE, N):")
+    done = [t for t in study.trials if t.value is not None]
+    for t in sorted(done, key=lambda t: t.value):
+        print(f"  {t.value:8.2f}  " + ", ".join(f"{k}={v:.3g}" for k, v in t.params.items()))
+    print(f"best: {study.best_value:.2f} N with {study.best_params}")
+    return {
+        "best_value": study.best_value,
+        "best_params": study.best_params,
+        "trials": [{"value": t.value, "params": t.params} for t in done],
+    }
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--sweep", type=int, metavar="N", help="run an Optuna sweep of N trials instead of the table")
+    parser.add_argument("--storage", help="Optuna storage: a journal file path or an RDB URL (default in memory)")
+    parser.add_argument("--seeds", type=int, default=2, help="episodes per scenario (default 2)")
+    parser.add_argument("--duration", type=float, default=1.5, help="episode length in s (default 1.5)")
+    parser.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
     parser.add_argument("--json", type=Path, help="write the figures to this JSON file")
+    parser.add_argument("--limit", type=int, help="only the first LIMIT scenarios (a smoke test)")
     args = parser.parse_args(argv)
-    out: dict[str, object] = {}
-    target = cascade_errors(0.131)
-    fast = cascade_errors(0.524)
-    out["target_0.131"], out["at_0.524"] = target, fast
-    met = "met" if target["rmse"] < TARGET_RMSE else "NOT met"
-    print("cascade, hammerstein, paper sine made feasible, paper δ (RMSE after 0.1 s, N)")
-    print(
-        f"  0.131 m/s: {target['rmse']:.1f} (target < {TARGET_RMSE:.0f}: {met}); "
-        f"away from reversals {target['rmse_away_from_reversals']:.1f}"
-    )
-    print(f"  0.524 m/s: {fast['rmse']:.1f}; away from reversals {fast['rmse_away_from_reversals']:.1f}")
-    print("\ngain sweep at 0.131 m/s (RMSE, N)\n  c = m    ω_o = 5000   ω_o = 20000")
-    sweep = []
-    for c in (500.0, 1000.0, 2000.0, 4000.0, 6000.0):
-        row = [cascade_errors(0.131, c=c, m=c, omega_o=w)["rmse"] for w in (5000.0, 20000.0)]
-        sweep.append({"c": c, "rmse_omega_5000": row[0], "rmse_omega_20000": row[1]})
-        print(f"  {c:6.0f}   {row[0]:10.1f}   {row[1]:11.1f}")
-    out["gain_sweep"] = sweep
-    rest = {"0A": rest_force(0.0), "1A": rest_force(1.0)}
-    infeasible = {"1A": reachable_infeasible(1.0), "2A": reachable_infeasible(2.0)}
-    out["rest_force_N"], out["reachable_infeasible_fraction"] = rest, infeasible
-    print(f"\nforward model, piston at rest: {rest['0A']:.0f} N at 0 A, {rest['1A']:.0f} N at 1 A (the rig: 0 N)")
-    print(
-        f"reachable reference outside the band: {infeasible['1A']:.2%} at I_max = 1 A, "
-        f"{infeasible['2A']:.2%} at I_max = 2 A"
-    )
+    if args.seeds < 1 or args.duration <= 0.1 or args.jobs < 1:
+        parser.error("--seeds and --jobs must be >= 1 and --duration > 0.1 s (the metrics skip the first 0.1 s)")
+    out = sweep(args) if args.sweep else table(args)
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(out, indent=2))
+        args.json.write_text(json.dumps(out, indent=2, default=str))
         print(f"wrote {args.json}")
     return 0
 

@@ -1,6 +1,11 @@
 """Classical controllers for the MR damper env, as SB3-style policies (``predict(obs, state, episode_start)``).
 
-* :class:`EsoSmcPolicy` — the paper's ESO-based sliding-mode controller (ERRATA.md conventions);
+* :class:`EsoSmcPolicy` — the paper's ESO-based sliding-mode controller (ERRATA.md conventions), on the
+  linear block (``plant="linear"``);
+* :class:`CascadePolicy` — the paper's cascade on the current-driven plants (ESO-SMC + the identified
+  model's inverse, coil lag modelled); :class:`PaperCascadePolicy` — the cascade as printed;
+* baselines on the current: :class:`ClippedOptimalPolicy` (Dyke et al. 1996), :class:`InverseOnlyPolicy`,
+  :class:`CurrentPidPolicy`, :class:`ConstantCurrentPolicy`;
 * :class:`PidPolicy` — a discrete PID baseline;
 * building blocks: :class:`ExtendedStateObserver`, :class:`SlidingModeLaw`, :class:`TrackingDifferentiator`.
 
@@ -8,6 +13,8 @@
 """
 
 from controllers.base import EnvInterface, ObservationPolicy, env_interface
+from controllers.baselines import ClippedOptimalPolicy, ConstantCurrentPolicy, CurrentPidPolicy, InverseOnlyPolicy
+from controllers.cascade import CascadePolicy, PaperCascadePolicy
 from controllers.differentiator import TrackingDifferentiator
 from controllers.eso import PAPER_GAINS, ExtendedStateObserver, current_estimator_gain
 from controllers.eso_smc import EsoSmcPolicy
@@ -16,6 +23,12 @@ from controllers.smc import SlidingModeGains, SlidingModeLaw
 
 __all__ = [
     "PAPER_GAINS",
+    "CascadePolicy",
+    "ClippedOptimalPolicy",
+    "ConstantCurrentPolicy",
+    "CurrentPidPolicy",
+    "InverseOnlyPolicy",
+    "PaperCascadePolicy",
     "EnvInterface",
     "EsoSmcPolicy",
     "ExtendedStateObserver",

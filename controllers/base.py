@@ -102,6 +102,8 @@ class ObservationPolicy(ABC):
 
     #: number of state entries per row
     state_dim: int = 0
+    #: True where the subclass implements :meth:`_predict_one`, a fast path for one observation in floats
+    has_fast_path: bool = False
 
     def __init__(self, interface: EnvInterface) -> None:
         self.interface = interface
@@ -142,6 +144,15 @@ class ObservationPolicy(ABC):
 
         ``deterministic`` is accepted for SB3 compatibility; these controllers are deterministic.
         """
+        if self.has_fast_path and type(observation) is np.ndarray and observation.shape == (N_OBS,):
+            if state is None or (
+                type(state) is np.ndarray
+                and state.shape == (1, self.state_dim)
+                and state.dtype == np.float64
+                and state.flags.c_contiguous
+                and state.flags.writeable
+            ):
+                return self._predict_one(observation, state, episode_start)
         single = np.ndim(observation) == 1
         obs = self._check_observation(observation)
         n = obs.shape[0]
@@ -170,6 +181,13 @@ class ObservationPolicy(ABC):
         return (action[0] if single else action), state
 
     # -- subclass hooks -----------------------------------------------------------------------------
+    def _predict_one(
+        self, observation: np.ndarray, state: np.ndarray | None, episode_start: Any
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """With :attr:`has_fast_path`: :meth:`predict` for one observation ``(8,)`` and a state ``(1,
+        state_dim)`` float64 array or None, returning what :meth:`predict` returns."""
+        raise NotImplementedError
+
     @abstractmethod
     def _reset_rows(self, phys: np.ndarray, state: np.ndarray, rows: np.ndarray) -> None:
         """Initialise ``state[rows]`` from the physical observations ``phys`` (n, 8)."""

@@ -5,6 +5,8 @@
 * :class:`CurrentPidPolicy` — PID on the current. A damper's force grows with the current in the
   direction of the piston velocity, so the loop acts on ``e · sign(ẋ)`` and adds the result to a bias
   current; gains from the effective force gain ``k_f`` (N/A).
+* :class:`ClippedOptimalPolicy` — the clipped-optimal (on/off) law of Dyke et al. 1996, the standard
+  semi-active force-tracking law: ``i = I_max · H((F* - F) · F)``.
 * :class:`ConstantCurrentPolicy` — the passive damper at a fixed current (0 A: "passive-off", I_max:
   "passive-on").
 """
@@ -118,3 +120,31 @@ class ConstantCurrentPolicy(ObservationPolicy):
 
     def _command(self, phys: np.ndarray, state: np.ndarray, fresh: np.ndarray | None) -> np.ndarray:
         return np.full(phys.shape[0], self.current)
+
+
+class ClippedOptimalPolicy(ObservationPolicy):
+    """The clipped-optimal law (Dyke, Spencer, Sain, Carlson 1996): ``i = I_max · H((F* - F) · F)``.
+
+    When the measured force F must grow in magnitude to reach F* (``(F* - F) F > 0``) the coil gets
+    I_max, otherwise 0 A. ``H`` is the Heaviside step (``H(0) = 0``). No state, no model.
+
+    Args:
+        env: a current-driven env (``plant="hammerstein"`` or ``"rig"``).
+    """
+
+    state_dim = 0
+
+    def __init__(self, env: Any) -> None:
+        interface, self.current_max = current_interface(env)
+        super().__init__(interface)
+
+    @classmethod
+    def from_env(cls, env: Any) -> ClippedOptimalPolicy:
+        return cls(env)
+
+    def _reset_rows(self, phys: np.ndarray, state: np.ndarray, rows: np.ndarray) -> None:
+        pass
+
+    def _command(self, phys: np.ndarray, state: np.ndarray, fresh: np.ndarray | None) -> np.ndarray:
+        on = phys[:, OBS.ERROR] * phys[:, OBS.FORCE] > 0.0
+        return np.where(on, self.current_max, 0.0)

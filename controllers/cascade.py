@@ -1,40 +1,52 @@
-"""The paper's cascade controller on the MR damper: ESO-SMC force loop + inverse-RNN current feedforward.
+"""The paper's cascade controller on the MR damper: ESO-SMC force loop + the identified model's inverse as
+current feedforward — with what lies between current and force modelled (issue 9).
 
-    F*, F*', F*''  ──► ESO-SMC ──► u (N) ──► clip to the reachable band ──► u_sat ──► inverse RNN ──► i (A)
-                          ▲                                                   │       (u_sat, x, ẋ)   clip [0, I_max]
-                          └────────────── ESO fed u_sat (anti-windup) ◄───────┘
+:class:`CascadePolicy` (``cascade``, the default)::
 
-Per sample ``t_k`` (paper Sec. III, Fig. 8):
+    F*, F*', F*'' ──► ESO-SMC ──► w_cmd (N) ──► inverse of the forward model ──► u_des ──► lag inverted ──► i (A)
+                        ▲             (w = a0 + a1 c + a2 c², exact per sample)    (A)     (u_{k+1} = ρ u_k + (1-ρ) i_k)
+                        └──── ESO fed ŵ: the forward model's w for the current actually applied ◄────┘
 
-1. the ESO (:mod:`controllers.eso`) is updated with the measured force ``F_k`` and the force command
-   *actually realised* over the last sample, ``u_sat``, not the raw SMC output: a semi-active damper
-   cannot give what lies outside the band between its 0-A and I_max forces, and an observer fed the raw
-   command would read the shortfall as a huge disturbance and wind up;
-2. the sliding-mode law (:mod:`controllers.smc`) gives the command ``u`` (N) for the nonlinear block's
-   output, from the ESO's estimates and F*', F*'' (from the observation);
-3. ``u`` is clipped to the band ``[w(0 A), w(I_max)]`` the identified forward model predicts for the
-   present piston motion (two copies of the forward RNN at constant current run inside the policy);
-4. the inverse RNN maps ``(u_sat, x_k, ẋ_k)`` to the coil current, clipped to ``[0, I_max]``.
+Per sample ``t_k``:
 
-The lumped disturbance the ESO estimates thus holds δ(t), the forward model's error *and* the inverse
-model's error (inverse ∘ forward ≠ identity), which is the point of the paper's design.
+1. the forward model (:class:`mr_env.plants.gated.GatedModel`) runs inside the policy on the current the env
+   actually applied over the last sample (the observation's PREV_ACTION, after clipping) and the measured
+   motion: its memory z and its coil-lag state u (the effective current) are the plant's own on the
+   Hammerstein plant, and its output ŵ_{k-1} is what the nonlinear block gave;
+2. the ESO (:mod:`controllers.eso`) is updated with F_k and ŵ_{k-1}: not the command, so a saturated current
+   cannot wind it up, and not the lag's shortfall either — on the exact plant ẑ3 is δ itself; on the rig it
+   lumps δ and the model's error, which is the point of the paper's design;
+3. the sliding-mode law (:mod:`controllers.smc`) gives the nonlinear block's output w_cmd (N) for the next sample;
+4. the model's memory does not depend on the current, so its inverse is exact per sample: w is a quadratic in
+   the effective current with coefficients a(φ) (extrapolated one sample ahead), solved for u_des in
+   [0, I_max]. Where the band |w(I_max) - w(0)| is narrow — at a velocity reversal, where it collapses and
+   flips sign — the correction u_des - u is weighted by Δ²/(Δ² + D²): the current is held across the
+   reversal instead of thrown between the edges on a command the band cannot tell apart;
+5. the coil lag is inverted: the current that moves u by the fraction ``1 - exp(-ω_i ts)`` of the gap
+   u_des - u in one sample, clipped to [0, I_max] (beyond the band this is 0 A or I_max, the best the damper
+   can do).
 
-State per row (float64, SB3 ``state``): ``[ẑ1, ẑ2, ẑ3, u_sat, inverse state, forward states (2 copies)]``.
-Inference is plain NumPy (each model's ``stepper``: :class:`mr_env.plants.gated.GatedStepper` for the
-default models, :class:`mr_env.plants.rnn.RNNStepper` for the paper's Elman networks).
+Default gains scale with the sample time — c = 0.22/ts, m = 0.3/ts (1/s), ω_o = 0.16/ts, ω_i = 0.12/ts (rad/s)
+— and D = 200 N per A of I_max, chosen by ``python benchmarks/cascade.py --sweep`` over the whole scenario set
+(not per scenario). They are far below the linear-block tuning (6000 / 20000, :mod:`controllers.eso_smc`) for
+a reason the sweep shows: on the rig the force follows the effective current at once while the model's w
+passes G(s), so the model inverts G(s) where the rig has none; the loop through ẑ3 has the gain of (G⁻¹ - 1),
+above 1 beyond about 700 rad/s, and a fast observer turns that into chatter.
 
-Default gains
--------------
-``c = m = 2000 1/s``, ``omega_o = 5000 rad/s`` — slower than the linear-block tuning (6000, 20000; see
-:mod:`controllers.eso_smc`): between the current and the force sits the coil's lag (the rig's
-η = 190 1/s, an explicit block of the forward model), which the sliding-mode law does not model; at 6000 1/s the
-loop chatters between 0 A and I_max. Sweep on the Hammerstein plant, sine reference made feasible,
-0.131 m/s, paper δ (RMSE after 0.1 s, N; ``python benchmarks/cascade.py``), ω_o = 5000 / 20000:
-c = m = 500: 101 / 138; 1000: 87 / 87; **2000: 73** / 78; 4000: 76 / 76; 6000: 75 / 76.
+:class:`PaperCascadePolicy` (``cascade-paper``) is the cascade as printed (Fig. 8), kept as a variant: the
+band from two forward copies held at 0 A and I_max, the inverse network for the current, the ESO fed the
+clipped command. It does not model the coil lag: on the Hammerstein plant it limit-cycles at about 60 Hz
+between the band edges (``tests/test_cascade.py::test_paper_cascade_limit_cycles_on_road``).
+
+State per row (float64, SB3 ``state``): :class:`CascadePolicy` ``[ẑ1, ẑ2, ẑ3, z (H), u, a_{k-1} (3),
+started]``; :class:`PaperCascadePolicy` ``[ẑ1, ẑ2, ẑ3, u_sat, inverse state, forward states (2 copies)]``.
+Inference is plain NumPy.
 """
 
 from __future__ import annotations
 
+import math
+import operator
 from pathlib import Path
 from typing import Any
 
@@ -45,7 +57,7 @@ from controllers.eso import ExtendedStateObserver
 from controllers.eso_smc import DEFAULT_EPS, DEFAULT_PHI
 from controllers.smc import SlidingModeGains, SlidingModeLaw
 from mr_env.env import OBS
-from mr_env.plants.gated import GatedInverse, GatedModel
+from mr_env.plants.gated import GatedInverse, GatedModel, ScalarGatedStep, _solve_current, solve_current_scalar
 from mr_env.plants.rnn import RNNModel, check_current_range, load_model
 
 #: The identified model types a controller can run (each has ``kind``, ``ts``, ``state_dim``, ``stepper(n)``).
@@ -80,10 +92,10 @@ def check_model(spec: Model | str | Path, ts: float, kind: str, current_max: flo
     return model
 
 
-#: Default gains (see the module docstring).
-CASCADE_C = 2000.0
-CASCADE_M = 2000.0
-CASCADE_OMEGA_O = 5000.0
+#: Gains of :class:`PaperCascadePolicy` (see the module docstring).
+PAPER_C = 2000.0
+PAPER_M = 2000.0
+PAPER_OMEGA_O = 5000.0
 
 
 class RnnBank:
@@ -124,8 +136,242 @@ class RnnBank:
         return out
 
 
-class CascadePolicy(ObservationPolicy):
-    """The paper's controller for the current-driven plants (see the module docstring).
+#: Default gains of :class:`CascadePolicy`, per sample time (``gain = value / ts``; at ts = 0.1 ms:
+#: c = 2200 1/s, m = 3000 1/s, ω_o = 1600 rad/s, ω_i = 1200 rad/s), chosen by ``python benchmarks/cascade.py
+#: --sweep`` (its best trial, rounded).
+C_TS = 0.22
+M_TS = 0.3
+OMEGA_O_TS = 0.16
+OMEGA_I_TS = 0.12
+#: D per A of I_max (N/A): the band width below which the current is held rather than re-solved.
+HOLD_FORCE_PER_A = 200.0
+
+
+class _EsoSmcOnCurrent(ObservationPolicy):
+    """What both cascades share: I_max, the ESO and the sliding-mode law on G(s); state ``[ẑ (3), …]``."""
+
+    def __init__(
+        self, interface: EnvInterface, current_max: float, observer: ExtendedStateObserver, law: SlidingModeLaw
+    ) -> None:
+        super().__init__(interface)
+        self.current_max = float(current_max)
+        self.observer, self.law = observer, law
+
+    @staticmethod
+    def _design(env: Any, omega_o: float, gains: dict[str, Any]) -> tuple[EnvInterface, float, Any, Any]:
+        """(interface, I_max, ESO at bandwidth ``omega_o``, law with :class:`SlidingModeGains` ``gains``)."""
+        interface, current_max = current_interface(env)
+        params = interface.linear_params
+        observer = ExtendedStateObserver.bandwidth(params, interface.ts, omega_o)
+        return interface, current_max, observer, SlidingModeLaw(params, SlidingModeGains(**gains))
+
+    def _reset_rows(self, phys: np.ndarray, state: np.ndarray, rows: np.ndarray) -> None:
+        self.observer.reset(state[:, :3], phys[:, OBS.FORCE], rows)
+        state[rows, 3:] = 0.0
+
+
+class CascadePolicy(_EsoSmcOnCurrent):
+    """The paper's controller with the coil lag modelled (see the module docstring). The default ``cascade``.
+
+    Build it with :meth:`from_env`. SB3 ``predict`` protocol (:mod:`controllers.base`).
+
+    Args:
+        interface: the env interface (action in A).
+        current_max: I_max (A).
+        observer, law: the ESO and the sliding-mode law on the linear block G(s).
+        forward: the gated forward model (:class:`mr_env.plants.gated.GatedModel`) at the env's ts.
+        inner_bandwidth: ω_i (rad/s), how fast the effective current is driven to the one that gives the
+            command: each sample closes the fraction ``1 - exp(-ω_i ts)`` of the gap (∞: dead-beat).
+        hold_force: D (N). Where the band |w(I_max) - w(0)| is narrow (velocity reversal) the current's
+            correction is weighted by Δ²/(Δ² + D²), so it is held across the reversal instead of jumping
+            between 0 and I_max on a command the band cannot tell apart.
+    """
+
+    def __init__(
+        self,
+        interface: EnvInterface,
+        current_max: float,
+        observer: ExtendedStateObserver,
+        law: SlidingModeLaw,
+        forward: GatedModel,
+        inner_bandwidth: float,
+        hold_force: float,
+    ) -> None:
+        super().__init__(interface, current_max, observer, law)
+        if not isinstance(forward, GatedModel):
+            raise ValueError(
+                "CascadePolicy needs the gated forward model (its memory does not depend on the current, so the "
+                f"band and the inverse are exact per sample); got {forward!r}. For the paper's Elman networks use "
+                "PaperCascadePolicy ('cascade-paper')"
+            )
+        for name, value in (("inner_bandwidth", inner_bandwidth), ("hold_force", hold_force)):
+            if not (value > 0):  # also rejects NaN; inf is allowed (dead-beat / never hold)
+                raise ValueError(f"{name} must be a positive number, got {value!r}")
+        self.forward = forward
+        self.inner_bandwidth, self.hold_force = float(inner_bandwidth), float(hold_force)
+        self._lam = -np.expm1(-self.inner_bandwidth * interface.ts)  # fraction of the gap closed per sample
+        self._rho = forward.rho
+        self._inv_is = 1.0 / forward.scales["current"]
+        self._cmax = self.current_max * self._inv_is
+        H = forward.n_hidden
+        # state: [ẑ (3) | forward model: memory (H), effective current u (1) | a_{k-1} (3) | started (1)]
+        self._fwd = slice(3, 4 + H)
+        self._lag = 3 + H
+        self._prev = slice(4 + H, 7 + H)
+        self._started = 7 + H
+        self.state_dim = 8 + H
+        self._steppers: dict[int, Any] = {}
+        self._scalar = ScalarGatedStep(forward)
+        self.has_fast_path = True
+        self._scale_list = self._scale.tolist()
+
+    @classmethod
+    def from_env(
+        cls,
+        env: Any,
+        forward: GatedModel | str | Path = "forward",
+        c: float | None = None,
+        m: float | None = None,
+        omega_o: float | None = None,
+        inner_bandwidth: float | None = None,
+        hold_force: float | None = None,
+        eps: float = DEFAULT_EPS,
+        switching: str = "sat",
+        phi: float = DEFAULT_PHI,
+    ) -> CascadePolicy:
+        """Build from a current-driven env (``plant="hammerstein"`` or ``"rig"``) and the forward model.
+
+        Gains left None scale with the env: c = 0.22/ts, m = 0.3/ts (1/s), ω_o = 0.16/ts, ω_i = 0.12/ts
+        (rad/s), D = 200 N per A of I_max.
+
+        Args:
+            env: the env (wrapped or not); its ``ts``, ``obs_scales``, ``current_max``, ``linear_params``.
+            forward: the gated forward model, or a shipped name/path (identified at the env's ts).
+            c, m, eps, switching, phi: the sliding-mode gains (:mod:`controllers.smc`).
+            omega_o: ESO bandwidth (rad/s). inner_bandwidth: ω_i (rad/s). hold_force: D (N).
+        """
+        ts = env_interface(env).ts
+        c = C_TS / ts if c is None else c
+        m = M_TS / ts if m is None else m
+        omega_o = OMEGA_O_TS / ts if omega_o is None else omega_o
+        inner_bandwidth = OMEGA_I_TS / ts if inner_bandwidth is None else inner_bandwidth
+        interface, current_max, observer, law = cls._design(
+            env, omega_o, {"c": c, "eps": eps, "m": m, "switching": switching, "phi": phi}
+        )
+        hold_force = HOLD_FORCE_PER_A * current_max if hold_force is None else hold_force
+        model = check_model(forward, ts, "forward", current_max)
+        return cls(interface, current_max, observer, law, model, inner_bandwidth, hold_force)
+
+    def stepper(self, n: int) -> Any:
+        st = self._steppers.get(n)
+        if st is None:
+            st = self._steppers[n] = self.forward.stepper(n)
+        return st
+
+    def _predict_one(
+        self, observation: np.ndarray, state: np.ndarray | None, episode_start: Any
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The steps of :meth:`_command` for one row in floats (the same arithmetic up to rounding): the
+        single-observation fast path of :meth:`ObservationPolicy.predict`."""
+        obs = observation.tolist()
+        if not all(map(math.isfinite, obs)):
+            raise ValueError("observation contains NaN or inf (rows [0])")
+        ref, ref_rate, ref_acc, force, error, x, v, prev = map(operator.mul, obs, self._scale_list)
+        prev += self._mid
+        if state is None:
+            state, fresh = np.zeros((1, self.state_dim)), True
+        else:
+            es = episode_start
+            if es is None:
+                fresh = False
+            elif type(es) is np.ndarray and es.shape == (1,):
+                fresh = bool(es.item())
+            else:
+                fresh = bool(self._check_episode_start(es, 1)[0])
+        row = state[0].tolist()
+        if not fresh and not all(map(math.isfinite, row)):
+            raise ValueError(
+                f"{type(self).__name__} state contains NaN or inf in rows [0]; "
+                "pass state=None or episode_start=True for them to start fresh"
+            )
+        H, lag = self.forward.n_hidden, self._lag
+        sc = self._scalar
+        if fresh:
+            zhat, mem, u, ahead, prev_coef = [force / self.law.params.gain, 0.0, 0.0], [0.0] * H, 0.0, None, [0.0] * 3
+        else:
+            mem, u, coef = sc.step(row[3:lag], row[lag], prev, x, v)
+            c = u * sc.inv_is
+            zhat = self.observer.update_one(row[:3], force, coef[0] + c * (coef[1] + c * coef[2]))
+            old = row[self._prev]
+            ahead = [2.0 * a - b for a, b in zip(coef, old, strict=True)] if row[self._started] > 0.5 else coef
+            prev_coef = coef
+        if ahead is None:
+            i = 0.0  # no memory yet: 0 A
+        else:
+            w_cmd = self.law.command_one(force, error, zhat[1], zhat[2], ref_rate, ref_acc)
+            a0, a1, a2 = ahead
+            u_des = solve_current_scalar(a0, a1, a2, w_cmd, sc.inv_is, self.current_max)
+            width = self._cmax * (a1 + self._cmax * a2)
+            width *= width
+            i = u + (u_des - u) * (width / (width + self.hold_force**2)) * (self._lam / (1.0 - self._rho))
+            i = 0.0 if i < 0.0 else (self.current_max if i > self.current_max else i)
+        if not math.isfinite(i):
+            raise FloatingPointError(
+                f"{type(self).__name__} produced a non-finite command in rows [0] (diverged state?)"
+            )
+        state[0] = [*zhat, *mem, u, *prev_coef, 0.0 if fresh else 1.0]
+        a = (i - self._mid) / self._half
+        return np.array([min(max(a, -1.0), 1.0)], dtype=np.float32), state
+
+    def _command(self, phys: np.ndarray, state: np.ndarray, fresh: np.ndarray | None) -> np.ndarray:
+        st = self.stepper(phys.shape[0])
+        fw = state[:, self._fwd]
+        if fresh is not None:
+            fw[fresh] = 0.0  # a fresh row's old state may be anything (even NaN); it is discarded below
+        # 1. the model's w over the last sample, for the current actually applied (PREV_ACTION, after the
+        #    env's clipping) and the motion at its end: what the ESO is fed, so saturation cannot wind it up
+        st.set_state(fw)
+        inp = st.inputs
+        inp[:, 0] = phys[:, OBS.PREV_ACTION]
+        inp[:, 1] = phys[:, OBS.X]
+        inp[:, 2] = phys[:, OBS.V]
+        w_last = st.step()
+        st.get_state(fw)
+        coef = st.basis_coefficients
+        z = state[:, :3]
+        self.observer.update(z, phys[:, OBS.FORCE], w_last)
+        prev = state[:, self._prev]
+        started = state[:, self._started] > 0.5
+        # 2. the coefficients of w = a0 + a1 c + a2 c² over the next sample, extrapolated one sample
+        ahead = np.where(started[:, None], 2.0 * coef - prev, coef)
+        prev[...] = coef
+        state[:, self._started] = 1.0
+        if fresh is not None:
+            self._reset_rows(phys, state, fresh)
+            ahead[fresh] = 0.0  # no memory yet: 0 A
+        # 3. the sliding-mode command for the nonlinear block's output (N)
+        p = phys
+        w_cmd = self.law(p[:, OBS.FORCE], p[:, OBS.ERROR], z[:, 1], z[:, 2], p[:, OBS.REF_RATE], p[:, OBS.REF_ACC])
+        # 4. the effective current that gives it (the forward model's exact static inverse), held where the
+        #    band is too narrow to tell currents apart
+        u = state[:, self._lag]
+        u_des = _solve_current(ahead.T, w_cmd, self._inv_is, self.current_max)
+        width = np.abs(self._cmax * (ahead[:, 1] + self._cmax * ahead[:, 2]))
+        width *= width
+        u_des -= u
+        u_des *= width / (width + self.hold_force**2)
+        # 5. the coil lag inverted: the current that moves u by the fraction λ of the gap in one sample
+        #    (u_{k+1} = ρ u_k + (1 - ρ) i_k)
+        i = u_des
+        i *= self._lam / (1.0 - self._rho)
+        i += u
+        return np.minimum(np.maximum(i, 0.0), self.current_max)
+
+
+class PaperCascadePolicy(_EsoSmcOnCurrent):
+    """The paper's cascade as printed (Fig. 8): the band from two forward copies held at 0 A and I_max, the
+    inverse network for the current, the ESO fed the clipped command. ``mrdamper evaluate --policies
+    cascade-paper``; kept beside :class:`CascadePolicy` to show what modelling the coil lag buys.
 
     Build it with :meth:`from_env`. SB3 ``predict`` protocol (:mod:`controllers.base`).
 
@@ -146,9 +392,7 @@ class CascadePolicy(ObservationPolicy):
         inverse: Model,
         forward: Model,
     ) -> None:
-        super().__init__(interface)
-        self.current_max = float(current_max)
-        self.observer, self.law = observer, law
+        super().__init__(interface, current_max, observer, law)
         self.inverse = RnnBank(inverse)
         self.forward = RnnBank(forward, copies=2)
         self._inv = slice(4, 4 + self.inverse.state_dim)
@@ -161,13 +405,13 @@ class CascadePolicy(ObservationPolicy):
         env: Any,
         inverse: Model | str | Path = "inverse",
         forward: Model | str | Path = "forward",
-        omega_o: float = CASCADE_OMEGA_O,
-        c: float = CASCADE_C,
+        omega_o: float = PAPER_OMEGA_O,
+        c: float = PAPER_C,
         eps: float = DEFAULT_EPS,
-        m: float = CASCADE_M,
+        m: float = PAPER_M,
         switching: str = "sat",
         phi: float = DEFAULT_PHI,
-    ) -> CascadePolicy:
+    ) -> PaperCascadePolicy:
         """Build from a current-driven env (``plant="hammerstein"`` or ``"rig"``) and the identified models.
 
         Args:
@@ -176,10 +420,8 @@ class CascadePolicy(ObservationPolicy):
             omega_o: ESO bandwidth (rad/s); c, eps, m, switching, phi: the sliding-mode gains
                 (defaults and reasoning: :mod:`controllers.eso_smc`).
         """
-        interface, current_max = current_interface(env)
-        params = interface.linear_params
-        observer = ExtendedStateObserver.bandwidth(params, interface.ts, omega_o)
-        law = SlidingModeLaw(params, SlidingModeGains(c=c, eps=eps, m=m, switching=switching, phi=phi))
+        gains = {"c": c, "eps": eps, "m": m, "switching": switching, "phi": phi}
+        interface, current_max, observer, law = cls._design(env, omega_o, gains)
         return cls(
             interface,
             current_max,
@@ -188,10 +430,6 @@ class CascadePolicy(ObservationPolicy):
             check_model(inverse, interface.ts, "inverse", current_max),
             check_model(forward, interface.ts, "forward", current_max),
         )
-
-    def _reset_rows(self, phys: np.ndarray, state: np.ndarray, rows: np.ndarray) -> None:
-        self.observer.reset(state[:, :3], phys[:, OBS.FORCE], rows)
-        state[rows, 3:] = 0.0
 
     def band(self, phys: np.ndarray, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Nonlinear-block force (N) the forward model predicts at 0 A and at I_max for the present motion."""

@@ -153,6 +153,7 @@ class ExtendedStateObserver:
             )
         self._K = float(params.gain)
         self._AdT = np.ascontiguousarray(self.Ad.T)
+        self._Ad_rows, self._Bd_list, self._L_list = self.Ad.tolist(), self.Bd.tolist(), self.gain.tolist()
         self._buf: np.ndarray | None = None  # scratch, resized to the batch on first use
         self._innov = np.empty(0)
 
@@ -236,3 +237,12 @@ class ExtendedStateObserver:
         np.multiply.outer(innov, self.gain, out=buf)
         z += buf  # ẑ_k = z̄_k + L (F_k - F̄_k)
         return z
+
+    def update_one(self, z: list[float], force: float, u_prev: float) -> list[float]:
+        """:meth:`update` for one row in plain floats (the single-observation fast path): returns ẑ_k."""
+        zb = [
+            r[0] * z[0] + r[1] * z[1] + r[2] * z[2] + b * u_prev
+            for r, b in zip(self._Ad_rows, self._Bd_list, strict=True)
+        ]
+        innov = force - self._K * zb[0]
+        return [a + g * innov for a, g in zip(zb, self._L_list, strict=True)]

@@ -1,10 +1,11 @@
 """``mrdamper evaluate``: every controller on the same scenarios, the same reward and the same metrics.
 
-Policies: the paper's cascade controller (``cascade``), the baselines (``inverse``, ``pid``,
-``passive-off`` = 0 A, ``passive-on`` = I_max) and trained RL agents loaded from Stable-Baselines3 zip
-files (``--agent NAME=ALGO:PATH``, e.g. ``sac=SAC:runs/sac.zip``). All run through one loop with SB3's
-``evaluate_policy`` conventions — ``action, state = policy.predict(obs, state, episode_start,
-deterministic=True)`` on a batch of envs — so an SB3 model and our policies are measured alike.
+Policies: the paper's cascade controller with the coil lag modelled (``cascade``), the paper's cascade as
+printed (``cascade-paper``, not in the default set), the baselines (``clipped-optimal``, the on/off law of
+Dyke et al. 1996; ``inverse``; ``pid``; ``passive-off`` = 0 A; ``passive-on`` = I_max) and trained RL agents
+loaded from Stable-Baselines3 zip files (``--agent NAME=ALGO:PATH``, e.g. ``sac=SAC:runs/sac.zip``). All run
+through one loop with SB3's ``evaluate_policy`` conventions — ``action, state = policy.predict(obs, state,
+episode_start, deterministic=True)`` on a batch of envs — so an SB3 model and our policies are measured alike.
 
 Scenarios are the product ``plants × references × excitations × disturbances × variations``; each runs
 ``--seeds`` episodes at once in the native vector env (seeds 0 .. S-1). Per episode: return (sum of
@@ -33,7 +34,9 @@ from typing import Any
 import numpy as np
 
 ENV_ID = "MRDamperForceTracking-v0"
-POLICIES = ("cascade", "inverse", "pid", "passive-off", "passive-on")
+POLICIES = ("cascade", "clipped-optimal", "inverse", "pid", "passive-off", "passive-on")
+#: policies that can be named but are not in the default set
+EXTRA_POLICIES = ("cascade-paper",)
 EXCITATIONS = {
     "sine-0.052": ("sine", {"v_max": 0.052}),
     "sine-0.131": ("sine", {"v_max": 0.131}),
@@ -80,20 +83,30 @@ class Scenario:
 
 def make_policy(name: str, env: Any) -> Any:
     """A model-based policy by name, built from the env's documented interface."""
-    from controllers.baselines import ConstantCurrentPolicy, CurrentPidPolicy, InverseOnlyPolicy
-    from controllers.cascade import CascadePolicy
+    from controllers.baselines import (
+        ClippedOptimalPolicy,
+        ConstantCurrentPolicy,
+        CurrentPidPolicy,
+        InverseOnlyPolicy,
+    )
+    from controllers.cascade import CascadePolicy, PaperCascadePolicy
 
     if name == "cascade":
         return CascadePolicy.from_env(env)
+    if name == "cascade-paper":
+        return PaperCascadePolicy.from_env(env)
     if name == "inverse":
         return InverseOnlyPolicy.from_env(env)
     if name == "pid":
         return CurrentPidPolicy.from_env(env)
+    if name == "clipped-optimal":
+        return ClippedOptimalPolicy.from_env(env)
     if name == "passive-off":
         return ConstantCurrentPolicy.from_env(env, 0.0)
     if name == "passive-on":
         return ConstantCurrentPolicy.from_env(env, env.current_max)
-    raise ValueError(f"unknown policy {name!r}; accepted: {', '.join(POLICIES)} (RL agents: --agent NAME=ALGO:PATH)")
+    accepted = ", ".join(POLICIES + EXTRA_POLICIES)
+    raise ValueError(f"unknown policy {name!r}; accepted: {accepted} (RL agents: --agent NAME=ALGO:PATH)")
 
 
 def load_agent(spec: str) -> tuple[str, Any]:
@@ -328,9 +341,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
     parser.add_argument(
         "--policies",
-        type=_list("policy", POLICIES),
+        type=_list("policy", POLICIES + EXTRA_POLICIES),
         default=list(POLICIES),
-        help=f"comma-separated model-based policies (default: {','.join(POLICIES)})",
+        help=f"comma-separated model-based policies (default: {','.join(POLICIES)}; also: {','.join(EXTRA_POLICIES)})",
     )
     parser.add_argument(
         "--agent",

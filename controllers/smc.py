@@ -97,3 +97,22 @@ class SlidingModeLaw:
             + self.params.a1 * z2_hat
             - z3_hat
         )
+
+    def command_one(
+        self, force: float, error: float, z2_hat: float, z3_hat: float, ref_rate: float, ref_acc: float
+    ) -> float:
+        """:meth:`__call__` for one row in plain floats (the single-observation fast path)."""
+        g = self.gains
+        K = self._K
+        e_rate = ref_rate - K * z2_hat
+        s = g.c * error + e_rate
+        if g.switching == "sign":
+            sw = (s > 0.0) - (s < 0.0)
+        else:
+            sw = min(max(s / g.phi, -1.0), 1.0)
+        return (
+            (g.c * e_rate + ref_acc + g.eps * sw + g.m * s) / K
+            + self._a0_over_K * force
+            + self.params.a1 * z2_hat
+            - z3_hat
+        )

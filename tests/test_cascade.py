@@ -1,4 +1,4 @@
-"""Cascade controller (ESO-SMC + inverse RNN), current-driven baselines and ``mrdamper evaluate``."""
+"""Cascade controllers (lag-aware and the paper's), current-driven baselines and ``mrdamper evaluate``."""
 
 from __future__ import annotations
 
@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 
 import mr_env  # noqa: F401  (registers the env)
-from controllers.baselines import ConstantCurrentPolicy, CurrentPidPolicy, InverseOnlyPolicy
-from controllers.cascade import CascadePolicy
+from controllers.baselines import ClippedOptimalPolicy, ConstantCurrentPolicy, CurrentPidPolicy, InverseOnlyPolicy
+from controllers.cascade import CascadePolicy, PaperCascadePolicy
+from controllers.evaluate import run_policy
 from mr_env.cli import main
 
 ENV_ID = "MRDamperForceTracking-v0"
@@ -128,6 +129,94 @@ def test_cascade_anti_windup(env):
     assert z3.max() < 5000.0, z3.max()
 
 
+def _vec_rmse(policy_cls, seeds: int = 2, duration: float = 0.5, **env_kwargs) -> tuple[float, object]:
+    """RMSE (N) after 0.1 s of ``policy_cls.from_env`` on a vector env (seeds 0 .. seeds-1), and the traces."""
+    venv = gym.make_vec(ENV_ID, num_envs=seeds, duration=duration, **env_kwargs)
+    ep = run_policy(venv, policy_cls.from_env(venv))
+    venv.close()
+    m = ep.t >= 0.1
+    return float(np.sqrt(np.mean((ep.reference - ep.force)[m] ** 2))), ep
+
+
+def test_cascade_regression_no_limit_cycle_on_road():
+    """Issue 9 item 1: on the Hammerstein plant with a reachable reference and road motion the paper's
+    cascade (band of held currents, inverse network, ESO fed the clipped command) limit-cycles between the
+    band edges (about 100 N RMSE); with the coil lag modelled the cascade tracks the reference."""
+    rmse, ep = _vec_rmse(CascadePolicy, reference="reachable", excitation="road")
+    assert rmse < 10.0, rmse
+    m = ep.t >= 0.1
+    at_edge = np.mean((ep.current[m] <= 1e-9) | (ep.current[m] >= 1.0 - 1e-9))
+    assert at_edge < 0.2, at_edge  # not bang-bang between 0 A and I_max
+
+
+def test_paper_cascade_limit_cycles_on_road():
+    """The failure the regression test above guards against, on the paper's structure (kept as a variant)."""
+    rmse, _ = _vec_rmse(PaperCascadePolicy, seeds=1, reference="reachable", excitation="road")
+    assert rmse > 30.0, rmse
+
+
+def test_cascade_observer_sees_the_true_disturbance():
+    """On the exact plant the ESO is fed the model's realised w (not the command), so its disturbance
+    estimate is δ itself, even while the current saturates."""
+    env = _env(0.3, reference="sine", disturbance="paper")
+    policy = CascadePolicy.from_env(env)
+    obs, _ = env.reset(seed=0)
+    state, start, gaps, saturated, delta_last = None, True, [], 0, 0.0
+    for k in range(env.unwrapped.n_steps):
+        action, state = policy.predict(obs, state=state, episode_start=np.array([start]))
+        start = False
+        if k > 500:  # the observer has converged (ω_o = 1600 rad/s)
+            gaps.append(abs(state[0, 2] - delta_last))  # ẑ3 at t_k: δ over the sample before t_k
+        obs, _, _, _, info = env.step(action)
+        saturated += abs(float(action[0])) >= 1.0
+        delta_last = info["delta"]
+    env.close()
+    assert saturated > 100  # the reference rides the band's edges
+    assert max(gaps) < 5.0, max(gaps)  # δ of the paper spans ±500 N
+
+
+def test_cascade_holds_the_current_across_velocity_reversal():
+    """Where the band collapses (|ẋ| → 0) the current is held (hold_force D), not thrown between the edges."""
+
+    def reversal_jumps(**gains) -> float:
+        venv = gym.make_vec(ENV_ID, num_envs=1, duration=0.6, plant="rig", reference="reachable", excitation="road")
+        ep = run_policy(venv, CascadePolicy.from_env(venv, **gains))
+        venv.close()
+        jumps = np.abs(np.diff(ep.current[:, 0]))
+        slow = np.abs(ep.velocity[1:, 0]) < 0.01
+        return float(jumps[slow].sum())  # the current's total variation (A) while |ẋ| < 1 cm/s
+
+    held, free = reversal_jumps(), reversal_jumps(hold_force=1e-6)
+    assert held < 5.0, held
+    assert free > 2.0 * held, (held, free)  # without the hold the current jumps between the edges
+
+
+def test_cascade_gains_scale_with_ts_and_current_max():
+    e1 = _env(0.1, ts=1e-3, plant_kwargs={"model": "forward-utfsm"}, excitation_kwargs={"v_max": 0.052})
+    p1 = CascadePolicy.from_env(e1, forward="forward-utfsm")
+    assert p1.law.gains.c == pytest.approx(220.0) and p1.law.gains.m == pytest.approx(300.0)
+    assert p1.inner_bandwidth == pytest.approx(120.0)
+    e2 = _env(0.1, current_max=2.0)
+    assert CascadePolicy.from_env(e2).hold_force == pytest.approx(400.0)
+    for e in (e1, e2):
+        e.close()
+
+
+def test_cascade_rejects_the_elman_forward_model(env):
+    with pytest.raises(ValueError, match="gated forward model.*PaperCascadePolicy"):
+        CascadePolicy.from_env(env, forward="forward-elman")
+    with pytest.raises(ValueError, match="inner_bandwidth"):
+        CascadePolicy.from_env(env, inner_bandwidth=float("nan"))
+    with pytest.raises(ValueError, match="hold_force"):
+        CascadePolicy.from_env(env, hold_force=0.0)
+
+
+def test_paper_cascade_runs(env):
+    _, e, actions, states = _rollout(env, PaperCascadePolicy.from_env(env))
+    assert np.all(np.isfinite(e)) and np.all(np.isfinite(states))
+    assert np.all(np.abs(actions) <= 1.0)
+
+
 # ---- baselines -----------------------------------------------------------------------------------
 def test_constant_current_policy(env):
     obs, _ = env.reset(seed=0)
@@ -148,6 +237,23 @@ def test_current_pid_policy_clips(env):
     assert np.all(np.abs(actions) <= 1.0 + 1e-6)
     with pytest.raises(ValueError, match="positive"):
         CurrentPidPolicy.from_env(env, force_gain=-1.0)
+
+
+def test_clipped_optimal_policy(env):
+    """Dyke et al.'s law: I_max where |F| must grow towards F*, 0 A otherwise."""
+    policy = ClippedOptimalPolicy.from_env(env)
+    obs, _ = env.reset(seed=0)
+    from mr_env.env import OBS
+
+    batch = np.repeat(obs[None], 4, axis=0)
+    for j, (force, error) in enumerate(((0.1, 0.05), (0.1, -0.05), (-0.1, -0.05), (-0.1, 0.05))):
+        batch[j, OBS.FORCE], batch[j, OBS.ERROR] = force, error
+    action, _ = policy.predict(batch)
+    np.testing.assert_array_equal(action[:, 0], [1.0, -1.0, 1.0, -1.0])
+    e = _env(0.1, plant="linear")
+    with pytest.raises(ValueError, match="current"):
+        ClippedOptimalPolicy.from_env(e)
+    e.close()
 
 
 def test_inverse_only_policy_in_range(env):
@@ -200,3 +306,15 @@ def test_evaluate_bad_agent(spec, needle, tmp_path):
         main(["evaluate", "--agent", spec, "--out", str(tmp_path), "--quiet"])
     assert exc.value.code not in (0, None)
     assert needle in str(exc.value.code)
+
+
+def test_policies_importable_from_controllers_without_torch():
+    import subprocess
+    import sys
+
+    code = (
+        "import sys; from controllers import CascadePolicy, PaperCascadePolicy, ClippedOptimalPolicy, "
+        "InverseOnlyPolicy, CurrentPidPolicy, ConstantCurrentPolicy; print('torch' in sys.modules)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "False"

@@ -387,3 +387,25 @@ def test_sb3_evaluate_policy_runs_the_controller() -> None:
     policy = EsoSmcPolicy.from_env(venv.envs[0])
     mean_reward, _ = evaluation.evaluate_policy(policy, venv, n_eval_episodes=2, warn=False)
     assert -1e-3 < mean_reward <= 0.0
+
+
+def test_scalar_observer_and_law_match_the_batched_ones():
+    """The single-observation fast path of the cascade: ESO update and sliding-mode law in floats."""
+    from controllers import ExtendedStateObserver, SlidingModeGains, SlidingModeLaw
+    from mr_env.plants.linear_block import LinearBlockParams
+
+    params = LinearBlockParams()
+    eso = ExtendedStateObserver.bandwidth(params, 1e-4, 1500.0)
+    rng = np.random.default_rng(0)
+    z = rng.normal(size=(1, 3)) * [1e-3, 1e-2, 100.0]
+    for _ in range(50):
+        force, u_prev = rng.normal(scale=1000.0), rng.normal(scale=1000.0)
+        one = eso.update_one(z[0].tolist(), force, u_prev)
+        eso.update(z, np.array([force]), np.array([u_prev]))
+        np.testing.assert_allclose(one, z[0], rtol=1e-12, atol=1e-12)
+    for switching in ("sat", "sign"):
+        law = SlidingModeLaw(params, SlidingModeGains(c=2000.0, eps=1e4, m=3000.0, switching=switching, phi=50.0))
+        args = rng.normal(size=(200, 6)) * [1000.0, 10.0, 1e-2, 100.0, 1e4, 1e6]
+        batched = law(*args.T)
+        ones = [law.command_one(*row) for row in args.tolist()]
+        np.testing.assert_allclose(ones, batched, rtol=1e-12, atol=1e-9)

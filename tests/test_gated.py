@@ -248,3 +248,31 @@ def test_inverse_state_round_trip_and_reset_rows():
     after = np.empty_like(state)
     other.get_state(after)
     assert np.all(after[1] == 0.0) and np.any(after[0] != 0.0)
+
+
+def test_scalar_step_matches_the_numpy_stepper():
+    """The single-observation fast path (floats) follows the NumPy stepper to rounding, under switching
+    currents and reversing motion, and its static inverse picks the same current."""
+    from mr_env.plants.gated import ScalarGatedStep, _solve_current, solve_current_scalar
+
+    model = load_model("forward")
+    st, sc = model.stepper(1), ScalarGatedStep(model)
+    z, u = [0.0] * model.n_hidden, 0.0
+    rng = np.random.default_rng(1)
+    for k in range(2000):
+        i = float(rng.integers(0, 2)) if k % 7 == 0 else float(rng.uniform(0.0, 1.0))
+        x, v = 0.01 * np.sin(k / 150), 0.15 * np.cos(k / 150)
+        st.inputs[0] = (i, x, v)
+        w = st.step()[0]
+        z, u, coef = sc.step(z, u, i, x, v)
+        np.testing.assert_allclose(coef, st.basis_coefficients[0], rtol=1e-12, atol=1e-9)
+        c = u * sc.inv_is
+        assert coef[0] + c * (coef[1] + c * coef[2]) == pytest.approx(w, rel=1e-12, abs=1e-9)
+        target = float(rng.uniform(-2000.0, 2000.0))
+        a = st.basis_coefficients[0]
+        assert solve_current_scalar(*a, target, sc.inv_is, 1.0) == pytest.approx(
+            _solve_current(a[:, None], np.array([target]), sc.inv_is, 1.0)[0], abs=1e-12
+        )
+    state = np.zeros((1, model.state_dim))
+    st.get_state(state)
+    np.testing.assert_allclose(state[0], [*z, u], rtol=0, atol=1e-12)

@@ -24,11 +24,11 @@ output, then G(s) — and changes what physics says:
   (-1, 1) nor overshoot at any step size, and with the piston at rest it relaxes to 0.
   The units span a grid of (κ, β) (a Prandtl–Ishlinskii-like bank, the recurrent weights of an echo-state
   network): identification fits the output layer and η, which is linear least squares and deterministic.
-* **The current gates the output**: w = f_s Σ_j b_j P_j φ, b = (1, c, c², d, d c), c = u / i_s — the
-  Bouc–Wen force α(u) z + c0(u) ẋ with α quadratic and c0 linear in u. d = (i - u)/i_s = u̇/(η i_s) is the
-  lag's rate: the rig's force follows u at once, the model's passes G(s) (1.2 ms of delay), so w leads
-  by the rate of change of u as it leads by Δz for the knee (d = 0 in a steady state). φ holds each unit's state and its
-  increment per sample (Δz / (κ Ts v_s): G(s) smooths the output, so w needs the knee's rate as well).
+* **The current gates the output**: w = f_s Σ_j b_j P_j φ, b = (1, c, c²), c = u / i_s — the Bouc–Wen
+  force α(u) z + c0(u) ẋ with α and c0 quadratic in u. φ holds each unit's state and its increment per
+  sample (Δz / (κ Ts v_s): G(s) smooths the output, so w needs the knee's rate as well), x and ẋ. (A basis
+  in the lag's rate d = (i - u)/i_s fitted slightly better but left the envelope further under fast
+  switching, so it is not used.)
 
 What follows by construction, not by clamping:
 
@@ -47,6 +47,7 @@ from __future__ import annotations
 
 import json
 import math
+import operator
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -383,12 +384,7 @@ class GatedStepper(_Stepping):
         # state buffer [z_new | z_old] (n, 2H): the coefficients are one elementwise product and row sum
         self._zz = np.zeros((self.n, 2 * H))
         self._z, self._zold = self._zz[:, :H], self._zz[:, H:]
-        Pn = model.P * s["force"]  # (3, 2H + 2)
-        dscale = 1.0 / (model.kappa * model.ts * s["v"])
-        # a_j = z_new·(Pz_j + Pd_j/d) - z_old·(Pd_j/d) + x Px_j + v Pv_j
-        self._Q = np.ascontiguousarray(np.hstack([Pn[:, :H] + Pn[:, H : 2 * H] * dscale, -Pn[:, H : 2 * H] * dscale]))
-        self._Px = Pn[:, 2 * H] / s["x"]
-        self._Pv = Pn[:, 2 * H + 1] / s["v"]
+        self._Q, self._Px, self._Pv = output_weights(model)
         self._v = np.zeros((self.n, 1))
         self._work = HysteresisWork((self.n, H), model.kappa, model.beta, model.ts)
         self._inv_is = 1.0 / s["current"]
@@ -466,6 +462,77 @@ class GatedStepper(_Stepping):
         rows = slice(0, self.n) if rows is None else rows
         self._z[rows] = state[:, : self._H]
         self._u[rows] = state[:, self._H]
+
+
+def output_weights(model: GatedModel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The output layer in physical units: ``a = Q [z_new | z_old] + Px x + Pv ẋ`` (N), Q (3, 2H), Px, Pv (3,)."""
+    H, s = model.n_hidden, model.scales
+    Pn = model.P * s["force"]  # (3, 2H + 2)
+    dscale = 1.0 / (model.kappa * model.ts * s["v"])
+    # a_j = z_new·(Pz_j + Pd_j/d) - z_old·(Pd_j/d) + x Px_j + v Pv_j
+    Q = np.ascontiguousarray(np.hstack([Pn[:, :H] + Pn[:, H : 2 * H] * dscale, -Pn[:, H : 2 * H] * dscale]))
+    return Q, Pn[:, 2 * H] / s["x"], Pn[:, 2 * H + 1] / s["v"]
+
+
+class ScalarGatedStep:
+    """One row of a :class:`GatedModel` stepped in plain Python floats (``math``, no NumPy).
+
+    The single-observation fast path of the controllers: a NumPy call on a tiny array costs about a
+    microsecond, and :class:`GatedStepper` makes some 30 of them per step. Same arithmetic as
+    :class:`GatedStepper` up to rounding (the sums run in another order: about 1e-15 relative).
+    """
+
+    def __init__(self, model: GatedModel) -> None:
+        Q, Px, Pv = output_weights(model)
+        self.n_hidden = model.n_hidden
+        self._k_ts = (model.kappa * model.ts).tolist()
+        self._kb_ts = (model.kappa * model.ts * model.beta).tolist()
+        self._Q = [row.tolist() for row in Q]
+        self._Px, self._Pv = Px.tolist(), Pv.tolist()
+        self._rho = model.rho
+        self.inv_is = 1.0 / model.scales["current"]
+
+    def step(self, z: list[float], u: float, i: float, x: float, v: float) -> tuple[list[float], float, list[float]]:
+        """From memory ``z`` (H floats) and effective current ``u`` (A), one sample on current ``i`` (A) and the
+        motion ``x`` (m), ``v`` (m/s) at its end: returns the new memory, the new u and the coefficients
+        ``[a0, a1, a2]`` (N) of w = a0 + a1 c + a2 c², c = u / i_s."""
+        u = (u - i) * self._rho + i
+        new = []
+        tanh = math.tanh
+        for zj, k, kb in zip(z, self._k_ts, self._kb_ts, strict=True):
+            s = k * v - kb * zj
+            if zj * s >= 0.0:  # towards saturation: tanh(atanh z + s)
+                t = tanh(s)
+                n = (zj + t) / (1.0 + zj * t)
+            else:
+                n = zj + s
+                if n * zj < 0.0:  # crossed 0: on the growing branch again
+                    n = tanh(n)
+            new.append(_Z_LIMIT if n > _Z_LIMIT else (-_Z_LIMIT if n < -_Z_LIMIT else n))
+        zz = new + z
+        rows = zip(self._Q, self._Px, self._Pv, strict=True)
+        coef = [sum(map(operator.mul, q, zz)) + x * px + v * pv for q, px, pv in rows]
+        return new, u, coef
+
+
+def solve_current_scalar(a0: float, a1: float, a2: float, w: float, inv_is: float, current_max: float) -> float:
+    """:func:`_solve_current` for one row in floats: the u in [0, current_max] (A) minimising |w(u) - w|."""
+    cmax = current_max * inv_is
+    cands = [0.0, cmax]
+    if abs(a2) < 1e-12 * (abs(a1) + 1e-300):
+        if a1 != 0.0:
+            cands.append((w - a0) / a1)
+    else:
+        d = a1 * a1 - 4.0 * a2 * (a0 - w)
+        sq = math.sqrt(d) if d > 0.0 else 0.0
+        cands += [(-a1 + sq) / (2.0 * a2), (-a1 - sq) / (2.0 * a2)]
+    best, err = 0.0, math.inf
+    for c in cands:
+        c = 0.0 if c < 0.0 else (cmax if c > cmax else c)
+        e = abs(a0 + c * (a1 + c * a2) - w)
+        if e < err:
+            best, err = c, e
+    return best / inv_is
 
 
 def _solve_current(coef: np.ndarray, w: np.ndarray, inv_is: float, current_max: float) -> np.ndarray:

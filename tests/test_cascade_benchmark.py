@@ -1,0 +1,53 @@
+"""``benchmarks/cascade.py``: the table and the Optuna sweep run, on a couple of short scenarios."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+from pathlib import Path
+
+import pytest
+
+PATH = Path(__file__).resolve().parents[1] / "benchmarks" / "cascade.py"
+
+
+@pytest.fixture(scope="module")
+def bench():
+    spec = importlib.util.spec_from_file_location("cascade_benchmark", PATH)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_scenarios_cover_the_defaults_and_the_sweep_set(bench):
+    names = [s.name for s in bench.scenarios()]
+    assert len(names) == len(set(names)) == 34
+    assert "hammerstein/sine/sine-0.131/paper/none" in names
+    assert "rig/reachable/sine-0.524/paper/degradation" in names
+
+
+def test_table_smoke(bench, tmp_path, capsys):
+    out = tmp_path / "cascade.json"
+    argv = ["--limit", "1", "--duration", "0.15", "--seeds", "1", "--jobs", "1", "--json", str(out)]
+    assert bench.main(argv) == 0
+    data = json.loads(out.read_text())
+    (row,) = data["rows"]
+    assert row["scenario"] == "hammerstein/sine/sine-0.131/paper/none"
+    assert set(row["rmse"]) == {"cascade", *bench.BASELINES, *bench.VARIANTS}
+    assert row["lost"] == (row["rmse"]["cascade"] > row["rmse"][row["best_baseline"]])
+    assert "≤ 40 N" in row["targets"]
+    assert "scenarios lost to a baseline" in capsys.readouterr().out
+
+
+def test_sweep_on_journal_storage(bench, tmp_path):
+    journal, out = tmp_path / "sweep.journal", tmp_path / "sweep.json"
+    argv = ["--sweep", "2", "--limit", "1", "--duration", "0.15", "--seeds", "1", "--jobs", "1"]
+    assert bench.main([*argv, "--storage", str(journal), "--json", str(out)]) == 0
+    data = json.loads(out.read_text())
+    assert len(data["trials"]) == 2 and journal.stat().st_size > 0
+    from controllers.cascade import C_TS, HOLD_FORCE_PER_A
+
+    first = data["trials"][0]["params"]  # a new study starts from the shipped defaults
+    assert first["c_ts"] == pytest.approx(C_TS) and first["hold_force_per_A"] == pytest.approx(HOLD_FORCE_PER_A)
+    with pytest.raises(SystemExit):
+        bench.main(["--seeds", "0"])
