@@ -110,12 +110,21 @@ def make_policy(name: str, env: Any) -> Any:
 
 
 def load_agent(spec: str) -> tuple[str, Any]:
-    """``NAME=ALGO:PATH`` -> (name, the loaded SB3 model); clear errors for a bad spec or file."""
-    try:
-        name, rest = spec.split("=", 1)
-        algo, path = rest.split(":", 1)
-    except ValueError:
-        raise ValueError(f"--agent must look like NAME=ALGO:PATH (e.g. sac=SAC:runs/sac.zip), got {spec!r}") from None
+    """``NAME=FOLDER`` (a ``mrdamper train`` output, loaded per scenario as an :class:`agents.policy.AgentPolicy`)
+    or ``NAME=ALGO:PATH`` (an SB3 zip) -> (name, agent); clear errors for a bad spec or file."""
+    name, sep, rest = spec.partition("=")
+    if not sep or not name or not rest:
+        raise ValueError(
+            "--agent must look like NAME=FOLDER or NAME=ALGO:PATH (e.g. sac=runs/sac, sac=SAC:runs/sac.zip), "
+            f"got {spec!r}"
+        )
+    if Path(rest).is_dir():
+        from agents.policy import AgentFolder
+
+        return name, AgentFolder(rest)
+    algo, sep, path = rest.partition(":")
+    if not sep:
+        raise ValueError(f"--agent {spec!r}: no such agent folder {rest!r} (or give NAME=ALGO:PATH for an SB3 zip)")
     import stable_baselines3 as sb3
 
     cls = getattr(sb3, algo.upper(), None)
@@ -216,7 +225,11 @@ def evaluate(
         venv = gym.make_vec(ENV_ID, num_envs=seeds, **sc.env_kwargs(duration))
         for name in names:
             bar.set_postfix_str(f"{sc.name} {name}")
-            policy = agents[name] if name in agents else make_policy(name, venv)
+            agent = agents.get(name)
+            if agent is None:
+                policy = make_policy(name, venv)
+            else:
+                policy = agent.load_for(venv) if hasattr(agent, "load_for") else agent
             ep = run_policy(venv, policy)
             per_seed = episode_metrics(ep, settle, venv.current_max)
             row: dict[str, Any] = {"scenario": sc.name, **asdict(sc), "policy": name, "seeds": seeds}
@@ -349,8 +362,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--agent",
         action="append",
         default=[],
-        metavar="NAME=ALGO:PATH",
-        help="an SB3 agent to evaluate too, e.g. sac=SAC:runs/sac.zip (repeatable)",
+        metavar="NAME=FOLDER|NAME=ALGO:PATH",
+        help="an agent to evaluate too: a mrdamper train folder (sac=runs/sac) or an SB3 zip (sac=SAC:runs/sac.zip); "
+        "repeatable",
     )
     parser.add_argument(
         "--plants",

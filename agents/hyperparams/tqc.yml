@@ -1,0 +1,16 @@
+# TQC (sb3-contrib) on the MR damper (rl-zoo3 format, keyed by env id); see sac.yml for the commands.
+MRDamperForceTracking-v0:
+  n_timesteps: !!float 2e5
+  policy: 'MlpPolicy'
+  n_envs: 16
+  normalize: "dict(norm_obs=True, norm_reward=False)"
+  learning_rate: !!float 3e-4
+  buffer_size: 200000
+  batch_size: 256
+  learning_starts: 2000
+  gamma: 0.98
+  tau: 0.01
+  train_freq: 1
+  gradient_steps: 2
+  top_quantiles_to_drop_per_net: 2
+  policy_kwargs: "dict(net_arch=[128, 128], n_critics=2)"

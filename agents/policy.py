@@ -1,0 +1,169 @@
+"""A trained agent as a policy with the controllers' ``predict`` protocol, on raw env observations.
+
+:class:`AgentPolicy` bundles what an agent needs at evaluation exactly as in training: the SB3 model, the
+VecNormalize observation statistics it was trained with, the residual base policy and the action repeat
+(:mod:`agents.residual`). ``mrdamper evaluate --agent NAME=PATH`` loads one from a folder written by
+``mrdamper train``; loading it into an env whose spaces or ``ts`` differ from the training env's is a
+``ValueError``.
+
+The base policy's state and the action-repeat counters live inside the policy (one batch at a time, in the
+order :func:`controllers.evaluate.run_policy` calls it); ``episode_start`` re-initialises rows.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from agents.residual import ActionComposer, make_base
+
+#: the files of a trained agent's folder
+MODEL_FILE, STATS_FILE, META_FILE = "agent.zip", "vecnormalize.pkl", "agent.json"
+
+
+class AgentPolicy:
+    """An SB3 model as a ``predict(obs, state, episode_start, deterministic)`` policy on raw observations.
+
+    Args:
+        model: the SB3 algorithm (its ``predict``).
+        obs_rms: VecNormalize's observation statistics (``mean``, ``var``) or None; ``clip_obs``, ``epsilon`` as
+            VecNormalize's.
+        base: the residual base policy or None; residual_scale: the correction's bound.
+        action_repeat: env steps per agent action.
+    """
+
+    def __init__(
+        self,
+        model: Any,
+        obs_rms: Any | None = None,
+        clip_obs: float = 10.0,
+        epsilon: float = 1e-8,
+        base: Any | None = None,
+        residual_scale: float = 0.3,
+        action_repeat: int = 1,
+        metadata: dict[str, Any] | None = None,
+    ) -> None:
+        self.model, self.obs_rms, self.clip_obs, self.epsilon = model, obs_rms, float(clip_obs), float(epsilon)
+        self.base, self.residual_scale, self.action_repeat = base, float(residual_scale), int(action_repeat)
+        self.metadata = dict(metadata or {})
+        self._composer: ActionComposer | None = None
+        self._count = np.zeros(0, dtype=int)
+        self._held = np.zeros((0, 1), dtype=np.float32)
+
+    def normalize(self, obs: np.ndarray) -> np.ndarray:
+        """VecNormalize's observation normalisation (none without statistics)."""
+        if self.obs_rms is None:
+            return obs
+        z = (obs - self.obs_rms.mean) / np.sqrt(self.obs_rms.var + self.epsilon)
+        return np.clip(z, -self.clip_obs, self.clip_obs).astype(np.float32)
+
+    def predict(
+        self,
+        observation: np.ndarray,
+        state: Any = None,
+        episode_start: np.ndarray | bool | None = None,
+        deterministic: bool = True,
+    ) -> tuple[np.ndarray, None]:
+        """The env action for the raw observation(s) ``(8,)`` or ``(n, 8)``; returns ``(action, None)``."""
+        obs = np.asarray(observation, dtype=np.float32)
+        single = obs.ndim == 1
+        obs = obs.reshape(-1, obs.shape[-1])
+        n = obs.shape[0]
+        start = np.ones(n, dtype=bool) if episode_start is None else np.asarray(episode_start, bool).reshape(n)
+        if self._composer is None or self._composer.n != n:
+            self._composer = ActionComposer(n, self.base, self.residual_scale)
+            self._count, self._held = np.zeros(n, dtype=int), np.zeros((n, 1), dtype=np.float32)
+            start = np.ones(n, dtype=bool)
+        composer = self._composer
+        composer.episode_start(start)
+        self._count[start] = 0
+        seen = composer.observe(obs)
+        act = self._count % self.action_repeat == 0  # rows whose agent acts at this env step
+        if act.any():
+            a, _ = self.model.predict(self.normalize(seen), deterministic=deterministic)
+            self._held[act] = np.asarray(a, dtype=np.float32).reshape(n, 1)[act]
+        self._count += 1
+        action = composer.compose(self._held)
+        return (action[0] if single else action), None
+
+    @classmethod
+    def load(cls, path: str | Path, env: Any) -> AgentPolicy:
+        """The agent in folder ``path`` (``mrdamper train --out``), checked against ``env`` (its ``ts``, its
+        observation and action spaces); the residual base is rebuilt from ``env``."""
+        folder = Path(path)
+        meta_path = folder / META_FILE
+        if not meta_path.is_file() or not (folder / MODEL_FILE).is_file():
+            raise ValueError(f"{folder} is not an agent folder: it needs {MODEL_FILE} and {META_FILE} (mrdamper train)")
+        try:
+            meta = json.loads(meta_path.read_text())
+            algo, ts = meta["algo"], float(meta["ts"])
+        except (ValueError, KeyError, TypeError) as exc:
+            raise ValueError(f"{meta_path}: not an agent description ({exc})") from None
+        u = getattr(env, "unwrapped", env)
+        if not math.isclose(float(u.ts), ts, rel_tol=1e-9):
+            raise ValueError(f"agent {folder} was trained at ts = {ts:g} s, the env runs at ts = {u.ts:g} s")
+        single_obs = getattr(env, "single_observation_space", None) or env.observation_space
+        single_act = getattr(env, "single_action_space", None) or env.action_space
+        if list(meta.get("env_observation_shape", [])) != list(single_obs.shape) or list(
+            meta.get("env_action_shape", [])
+        ) != list(single_act.shape):
+            raise ValueError(
+                f"agent {folder} was trained on observations {meta.get('env_observation_shape')} and actions "
+                f"{meta.get('env_action_shape')}, this env has {list(single_obs.shape)} and {list(single_act.shape)}"
+            )
+        cls_ = algorithm(algo)
+        try:
+            model = cls_.load(folder / MODEL_FILE, device="cpu")
+        except Exception as exc:  # SB3 raises many kinds for a corrupt zip
+            raise ValueError(f"cannot load {folder / MODEL_FILE} as {algo} ({exc})") from None
+        obs_rms, clip_obs, eps = None, 10.0, 1e-8
+        if (folder / STATS_FILE).is_file():
+            import pickle
+
+            try:
+                with (folder / STATS_FILE).open("rb") as f:
+                    stats = pickle.load(f)  # noqa: S301 (SB3's VecNormalize.save, written by mrdamper train)
+                obs_rms, clip_obs, eps = stats.obs_rms, float(stats.clip_obs), float(stats.epsilon)
+            except Exception as exc:
+                raise ValueError(f"cannot read the observation statistics {folder / STATS_FILE} ({exc})") from None
+        base = make_base(meta.get("residual", "none"), env)
+        return cls(
+            model, obs_rms, clip_obs, eps, base, meta.get("residual_scale", 0.3), meta.get("action_repeat", 1), meta
+        )
+
+
+class AgentFolder:
+    """A ``mrdamper train`` output folder, loaded per env by :meth:`load_for` (``mrdamper evaluate --agent``)."""
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+        if not (self.path / META_FILE).is_file() or not (self.path / MODEL_FILE).is_file():
+            raise ValueError(
+                f"{self.path} is not an agent folder: it needs {MODEL_FILE} and {META_FILE} (mrdamper train)"
+            )
+
+    def load_for(self, env: Any) -> AgentPolicy:
+        return AgentPolicy.load(self.path, env)
+
+
+ALGORITHMS = ("sac", "td3", "ppo", "tqc")
+
+
+def algorithm(name: str) -> Any:
+    """The SB3 (or sb3-contrib, for TQC) algorithm class for ``name`` (case-insensitive)."""
+    key = str(name).lower()
+    if key not in ALGORITHMS:
+        raise ValueError(f"unknown algorithm {name!r}; accepted: {', '.join(ALGORITHMS)}")
+    if key == "tqc":
+        try:
+            from sb3_contrib import TQC
+        except ImportError:
+            raise ValueError("algorithm 'tqc' needs sb3-contrib: pip install sb3-contrib") from None
+        return TQC
+    import stable_baselines3 as sb3
+
+    return getattr(sb3, key.upper())

@@ -1,0 +1,314 @@
+"""``mrdamper train``: an SB3 agent on the env's reward, on the native vector env.
+
+    mrdamper train --algo sac --timesteps 200000 --out runs/sac
+    mrdamper train --algo sac --residual cascade --out runs/residual-sac
+    mrdamper train --algo ppo --resume --out runs/ppo           # continue from runs/ppo
+
+Hyperparameters come from ``agents/hyperparams/<algo>.yml`` (rl-zoo3's format, keyed by env id) or
+``--config``; the training env is :func:`agents.envs.make_training_env` (random plant variation, reachable
+references, road motion, random disturbances; ``--env-kwargs`` overrides). The control rate: ``--action-repeat
+k`` makes the agent act every k env steps (the current, or the residual correction, is held), and
+``--horizon H`` sets γ = exp(-k ts / H) for a horizon of H seconds.
+
+The output folder holds ``agent.zip``, ``vecnormalize.pkl`` (SB3's VecNormalize: observation statistics), ``agent.json``
+(the exact command, seed, steps, wall time, library versions, the env's ts and spaces), ``evaluations.csv``
+(the periodic evaluation: RMSE in N and return on fixed seeds), ``checkpoints/`` and, with tensorboard
+installed, ``tb/``. Load the agent with :meth:`agents.policy.AgentPolicy.load` or ``mrdamper evaluate --agent
+NAME=FOLDER``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import inspect
+import json
+import math
+import platform
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from agents.policy import ALGORITHMS, META_FILE, MODEL_FILE, STATS_FILE, AgentPolicy, algorithm
+from agents.residual import DEFAULT_RESIDUAL_SCALE, RESIDUAL_BASES
+
+ENV_ID = "MRDamperForceTracking-v0"
+HYPERPARAMS = Path(__file__).resolve().parent / "hyperparams"
+#: rl-zoo3 keys the trainer reads itself (the rest go to the algorithm)
+ZOO_KEYS = ("n_timesteps", "policy", "n_envs", "normalize", "policy_kwargs")
+#: rl-zoo3 keys the trainer does not support
+UNSUPPORTED_ZOO_KEYS = ("frame_stack", "env_wrapper", "vec_env_wrapper", "callback", "n_eval_envs")
+#: the evaluation scenario of the periodic evaluation (reachable reference: the RMSE is the controller's)
+EVAL_ENV_KWARGS = {"plant": "hammerstein", "reference": "reachable", "excitation": "road", "duration": 0.5}
+
+
+def load_hyperparams(algo: str, config: Path | None = None) -> dict[str, Any]:
+    """The hyperparameters of ``algo`` for the env from an rl-zoo3 YAML file (default: the shipped one)."""
+    import yaml
+
+    path = config or HYPERPARAMS / f"{algo}.yml"
+    try:
+        data = yaml.safe_load(Path(path).read_text())
+    except (OSError, yaml.YAMLError) as exc:
+        raise ValueError(f"cannot read hyperparameters from {path}: {exc}") from None
+    if not isinstance(data, dict) or ENV_ID not in data or not isinstance(data[ENV_ID], dict):
+        raise ValueError(f"{path}: expected an rl-zoo3 file with a mapping under the key {ENV_ID!r}")
+    return dict(data[ENV_ID])
+
+
+def _literal(text: Any, what: str) -> Any:
+    """rl-zoo3 writes dict-valued settings as Python strings ("dict(net_arch=[64, 64])")."""
+    if not isinstance(text, str):
+        return text
+    import torch.nn as nn
+
+    try:
+        return eval(text, {"__builtins__": {}}, {"dict": dict, "nn": nn})  # noqa: S307 (rl-zoo3's format)
+    except Exception as exc:
+        raise ValueError(f"{what}: cannot read {text!r} ({exc})") from None
+
+
+def split_hyperparams(cls: Any, hp: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
+    """(the trainer's settings, the algorithm's keyword arguments); an unknown key is a ``ValueError``."""
+    bad = [k for k in hp if k in UNSUPPORTED_ZOO_KEYS]
+    if bad:
+        raise ValueError(f"hyperparameters {bad} are not supported by mrdamper train")
+    ours = {k: hp[k] for k in ZOO_KEYS if k in hp}
+    algo_kwargs = {k: v for k, v in hp.items() if k not in ZOO_KEYS}
+    accepted = set(inspect.signature(cls.__init__).parameters) - {"self", "policy", "env"}
+    unknown = sorted(set(algo_kwargs) - accepted)
+    if unknown:
+        raise ValueError(
+            f"{cls.__name__} does not accept the hyperparameter(s) {', '.join(unknown)}; "
+            f"accepted: {', '.join(sorted(accepted))}"
+        )
+    if "policy_kwargs" in ours:
+        algo_kwargs["policy_kwargs"] = _literal(ours["policy_kwargs"], "policy_kwargs")
+    return ours, algo_kwargs
+
+
+def zero_output_layer(model: Any) -> None:
+    """Make the deterministic action of a fresh model exactly 0 (so a residual agent starts as its base)."""
+    import torch
+
+    policy = model.policy
+    layers = []
+    if hasattr(policy, "action_net"):  # PPO
+        layers.append(policy.action_net)
+    actor = getattr(model, "actor", None)
+    if actor is not None and hasattr(actor, "mu"):
+        mu = actor.mu
+        layers.append(mu if isinstance(mu, torch.nn.Linear) else [m for m in mu if isinstance(m, torch.nn.Linear)][-1])
+    actor_target = getattr(model, "actor_target", None)
+    if actor_target is not None and hasattr(actor_target, "mu"):
+        layers.append([m for m in actor_target.mu if isinstance(m, torch.nn.Linear)][-1])
+    if not layers:
+        raise ValueError(f"cannot find the action layer of {type(model).__name__}")
+    with torch.no_grad():
+        for layer in layers:
+            layer.weight.zero_()
+            layer.bias.zero_()
+
+
+def evaluate_agent(policy: AgentPolicy, seeds: int, env_kwargs: dict[str, Any]) -> dict[str, float]:
+    """RMSE (N, after 0.1 s) and return of ``policy`` on ``seeds`` fixed episodes (seeds 0 .. seeds-1)."""
+    import gymnasium as gym
+
+    import mr_env  # noqa: F401
+    from controllers.evaluate import episode_metrics, run_policy
+
+    venv = gym.make_vec(ENV_ID, num_envs=seeds, **env_kwargs)
+    rows = episode_metrics(run_policy(venv, policy), 0.1, venv.current_max)
+    venv.close()
+    return {k: float(np.mean([r[k] for r in rows])) for k in ("rmse", "return")}
+
+
+def live_policy(model: Any, env: Any, residual_scale: float, action_repeat: int) -> AgentPolicy:
+    """The model being trained as an :class:`AgentPolicy` (its present VecNormalize statistics and base)."""
+    stats = _stats(env) or {"obs_rms": None, "clip_obs": 10.0, "epsilon": 1e-8}
+    agent_env = getattr(env, "venv", env) if stats["obs_rms"] is not None else env
+    base = agent_env.composer.base
+    return AgentPolicy(
+        model, stats["obs_rms"], stats["clip_obs"], stats["epsilon"], base, residual_scale, action_repeat
+    )
+
+
+def _stats(venv: Any) -> dict[str, Any] | None:
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    if not isinstance(venv, VecNormalize):
+        return None
+    return {"obs_rms": venv.obs_rms, "clip_obs": venv.clip_obs, "epsilon": venv.epsilon}
+
+
+def _versions() -> dict[str, str]:
+    import gymnasium
+    import stable_baselines3
+    import torch
+
+    return {
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "gymnasium": gymnasium.__version__,
+        "stable_baselines3": stable_baselines3.__version__,
+        "torch": torch.__version__,
+    }
+
+
+def train(args: argparse.Namespace) -> Path:
+    """Train (or resume) one agent; returns the output folder."""
+    from stable_baselines3.common.callbacks import BaseCallback, CallbackList, CheckpointCallback
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from agents.envs import make_training_env, training_env_kwargs
+
+    cls = algorithm(args.algo)
+    hp = load_hyperparams(args.algo, args.config)
+    ours, algo_kwargs = split_hyperparams(cls, hp)
+    n_envs = args.n_envs or int(ours.get("n_envs", 8))
+    timesteps = args.timesteps or int(float(ours.get("n_timesteps", 1e5)))
+    env_kwargs = training_env_kwargs(**args.env_kwargs)
+    env = make_training_env(n_envs, args.seed, args.residual, args.action_repeat, args.residual_scale, **env_kwargs)
+    ts = float(env.venv.venv.ts)
+    if args.horizon is not None:
+        algo_kwargs["gamma"] = math.exp(-args.action_repeat * ts / args.horizon)
+    out = Path(args.out)
+    normalize = _literal(ours.get("normalize", False), "normalize")
+    if args.resume:
+        if not (out / MODEL_FILE).is_file():
+            raise ValueError(f"--resume: no {MODEL_FILE} in {out}")
+        if (out / STATS_FILE).is_file():
+            env = VecNormalize.load(str(out / STATS_FILE), env)
+        model = cls.load(out / MODEL_FILE, env=env, device="cpu")
+    else:
+        if normalize:
+            env = VecNormalize(env, **(normalize if isinstance(normalize, dict) else {}))
+        tb = None
+        try:
+            import tensorboard  # noqa: F401
+
+            tb = str(out / "tb")
+        except ImportError:
+            pass
+        policy = ours.get("policy", "MlpPolicy")
+        model = cls(policy, env, seed=args.seed, device="cpu", verbose=0, tensorboard_log=tb, **algo_kwargs)
+        if args.residual != "none":
+            zero_output_layer(model)
+    out.mkdir(parents=True, exist_ok=True)
+    meta = {
+        "algo": args.algo,
+        "command": "mrdamper " + " ".join(sys.argv[1:]) if sys.argv[1:2] == ["train"] else "mrdamper train",
+        "seed": args.seed,
+        "n_envs": n_envs,
+        "residual": args.residual,
+        "residual_scale": args.residual_scale,
+        "action_repeat": args.action_repeat,
+        "ts": ts,
+        "env_kwargs": env_kwargs,
+        "env_observation_shape": [8],
+        "env_action_shape": [1],
+        "hyperparameters": {k: (v if isinstance(v, (int, float, str, bool)) else repr(v)) for k, v in hp.items()},
+        "gamma": float(model.gamma),
+        "versions": _versions(),
+    }
+
+    class Evaluation(BaseCallback):
+        """Every ``eval_freq`` agent steps: RMSE and return on fixed seeds, to evaluations.csv and the logger."""
+
+        def __init__(self) -> None:
+            super().__init__()
+            self.rows: list[dict[str, float]] = []
+            if args.resume and (out / "evaluations.csv").is_file():
+                with (out / "evaluations.csv").open() as f:
+                    self.rows = [{k: float(v) for k, v in r.items()} for r in csv.DictReader(f)]
+            self._next = 0
+
+        def _on_step(self) -> bool:
+            if self.num_timesteps >= self._next:
+                self._next = self.num_timesteps + args.eval_freq
+                policy = live_policy(self.model, env, args.residual_scale, args.action_repeat)
+                m = evaluate_agent(policy, args.eval_seeds, EVAL_ENV_KWARGS)
+                self.logger.record("eval/rmse_N", m["rmse"])
+                self.logger.record("eval/return", m["return"])
+                self.rows.append({"timesteps": self.num_timesteps, **m})
+                with (out / "evaluations.csv").open("w", newline="") as f:
+                    w = csv.DictWriter(f, fieldnames=["timesteps", "rmse", "return"])
+                    w.writeheader()
+                    w.writerows(self.rows)
+            return True
+
+    checkpoints = CheckpointCallback(max(args.checkpoint_freq // n_envs, 1), str(out / "checkpoints"), "agent")
+    tic = time.time()
+    model.learn(
+        timesteps,
+        callback=CallbackList([Evaluation(), checkpoints]),
+        progress_bar=args.progress,
+        reset_num_timesteps=not args.resume,
+    )
+    meta["timesteps"] = int(model.num_timesteps)
+    before = json.loads((out / META_FILE).read_text()).get("wall_time_s", 0.0) if args.resume else 0.0
+    meta["wall_time_s"] = round(time.time() - tic + float(before), 1)
+    model.save(out / MODEL_FILE)
+    if _stats(env) is not None:
+        env.save(str(out / STATS_FILE))
+    (out / META_FILE).write_text(json.dumps(meta, indent=1) + "\n")
+    import gymnasium as gym
+
+    probe = gym.make(ENV_ID, **EVAL_ENV_KWARGS)
+    final = evaluate_agent(AgentPolicy.load(out, probe), args.eval_seeds, EVAL_ENV_KWARGS)
+    probe.close()
+    print(
+        f"{args.algo}: {meta['timesteps']} steps in {meta['wall_time_s']:.0f} s; "
+        f"evaluation RMSE {final['rmse']:.1f} N, return {final['return']:.2f}; wrote {out}"
+    )
+    env.close()
+    return out
+
+
+# ---- CLI -----------------------------------------------------------------------------------------
+def _env_kwargs(text: str) -> dict[str, Any]:
+    try:
+        value = json.loads(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"--env-kwargs must be a JSON object, got {text!r} ({exc})") from None
+    if not isinstance(value, dict):
+        raise argparse.ArgumentTypeError(f"--env-kwargs must be a JSON object, got {text!r}")
+    return value
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--algo", required=True, type=str.lower, choices=ALGORITHMS, help="the algorithm")
+    parser.add_argument("--config", type=Path, help="rl-zoo3 hyperparameter YAML (default agents/hyperparams/ALGO.yml)")
+    parser.add_argument("--residual", default="none", choices=RESIDUAL_BASES, help="base policy of a residual agent")
+    parser.add_argument(
+        "--residual-scale", type=float, default=DEFAULT_RESIDUAL_SCALE, help="bound of the residual correction"
+    )
+    parser.add_argument("--timesteps", type=int, help="agent steps (default: the YAML's n_timesteps)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the run (default 0)")
+    parser.add_argument("--n-envs", type=int, help="rows of the vector env (default: the YAML's n_envs)")
+    parser.add_argument("--action-repeat", type=int, default=5, help="env steps per agent action (default 5)")
+    parser.add_argument("--horizon", type=float, help="set γ for a horizon of this many seconds (e.g. 0.02)")
+    parser.add_argument("--env-kwargs", type=_env_kwargs, default={}, help="JSON overrides of the training env")
+    parser.add_argument("--eval-freq", type=int, default=20000, help="agent steps between evaluations")
+    parser.add_argument("--eval-seeds", type=int, default=2, help="episodes per evaluation (fixed seeds)")
+    parser.add_argument("--checkpoint-freq", type=int, default=50000, help="agent steps between checkpoints")
+    parser.add_argument("--out", type=Path, required=True, help="output folder")
+    parser.add_argument("--resume", action="store_true", help="continue the run in --out")
+    parser.add_argument("--no-progress", dest="progress", action="store_false", help="no progress bar")
+
+
+def run(args: argparse.Namespace) -> int:
+    for name in ("timesteps", "n_envs", "eval_seeds"):
+        value = getattr(args, name)
+        if value is not None and value < 1:
+            raise SystemExit(f"--{name.replace('_', '-')} must be at least 1")
+    if args.horizon is not None and not args.horizon > 0:
+        raise SystemExit("--horizon must be a positive number of seconds")
+    try:
+        train(args)
+    except ValueError as exc:
+        raise SystemExit(f"mrdamper train: {exc}") from None
+    return 0

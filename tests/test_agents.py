@@ -1,0 +1,142 @@
+"""RL agents: ``mrdamper train``, the residual composition, action repeat, loading for evaluation, bad input."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import mr_env  # noqa: F401  (registers the env)
+from agents.envs import make_training_env
+from agents.policy import AgentPolicy
+from agents.train import load_hyperparams, split_hyperparams
+from controllers.cascade import CascadePolicy
+from mr_env.cli import main
+
+ENV_ID = "MRDamperForceTracking-v0"
+TINY = ["--n-envs", "2", "--env-kwargs", '{"duration": 0.05}', "--eval-freq", "256", "--eval-seeds", "1"]
+
+
+@pytest.fixture(scope="module")
+def ppo_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("ppo")
+    assert main(["train", "--algo", "ppo", "--timesteps", "512", *TINY, "--out", str(out), "--no-progress"]) == 0
+    return out
+
+
+def test_train_writes_a_complete_agent_folder(ppo_run):
+    for name in ("agent.zip", "vecnormalize.pkl", "agent.json", "evaluations.csv"):
+        assert (ppo_run / name).stat().st_size > 0, name
+    meta = json.loads((ppo_run / "agent.json").read_text())
+    assert meta["algo"] == "ppo" and meta["seed"] == 0 and meta["timesteps"] >= 512
+    assert meta["ts"] == pytest.approx(1e-4) and meta["action_repeat"] == 5
+    assert {"python", "numpy", "gymnasium", "stable_baselines3", "torch"} <= set(meta["versions"])
+    assert meta["wall_time_s"] > 0 and "train" in meta["command"]
+    rows = (ppo_run / "evaluations.csv").read_text().splitlines()
+    assert rows[0] == "timesteps,rmse,return" and len(rows) >= 2
+
+
+def test_resume_continues_the_run(ppo_run):
+    before = json.loads((ppo_run / "agent.json").read_text())["timesteps"]
+    argv = ["train", "--algo", "ppo", "--timesteps", "512", *TINY, "--out", str(ppo_run), "--no-progress", "--resume"]
+    assert main(argv) == 0
+    meta = json.loads((ppo_run / "agent.json").read_text())
+    assert meta["timesteps"] >= before + 512
+
+
+def test_loaded_agent_runs_and_holds_its_action(ppo_run):
+    env = gym.make(ENV_ID, duration=0.01)
+    policy = AgentPolicy.load(ppo_run, env)
+    obs, _ = env.reset(seed=0)
+    actions, start = [], True
+    for _ in range(20):
+        a, _ = policy.predict(obs, None, np.array([start]))
+        start = False
+        actions.append(float(a[0]))
+        obs, *_ = env.step(a)
+    blocks = np.array(actions).reshape(4, 5)  # action repeat 5: one action per block
+    assert np.all(blocks == blocks[:, :1])
+    assert np.all(np.abs(actions) <= 1.0)
+    env.close()
+
+
+def test_agent_for_another_ts_is_refused(ppo_run):
+    env = gym.make(ENV_ID, ts=2e-4, duration=0.01, plant="rig")
+    with pytest.raises(ValueError, match="ts = 0.0001 s"):
+        AgentPolicy.load(ppo_run, env)
+    env.close()
+    with pytest.raises(ValueError, match="not an agent folder"):
+        AgentPolicy.load(ppo_run / "checkpoints", gym.make(ENV_ID, duration=0.01))
+
+
+def test_untrained_residual_agent_is_its_base(tmp_path):
+    """The residual agent's output layer starts at zero: before learning it acts exactly as the cascade."""
+    out = tmp_path / "rsac"
+    argv = ["train", "--algo", "sac", "--residual", "cascade", "--timesteps", "64", *TINY, "--out", str(out)]
+    assert main([*argv, "--no-progress"]) == 0
+    env = gym.make(ENV_ID, reference="reachable", duration=0.02)
+    agent, cascade = AgentPolicy.load(out, env), CascadePolicy.from_env(env)
+    obs, _ = env.reset(seed=3)
+    state, start = None, True
+    for _ in range(env.unwrapped.n_steps):
+        a, _ = agent.predict(obs, None, np.array([start]))
+        b, state = cascade.predict(obs, state, np.array([start]))
+        start = False
+        assert float(a[0]) == pytest.approx(float(b[0]), abs=1e-6)
+        obs, *_ = env.step(b)
+    env.close()
+
+
+def test_residual_base_that_does_not_fit_the_plant():
+    with pytest.raises(ValueError, match="residual base 'cascade' does not fit"):
+        make_training_env(2, 0, residual="cascade", plant="linear", reference="sine", plant_variation="none")
+
+
+def test_action_repeat_must_divide_the_episode():
+    with pytest.raises(ValueError, match="must divide"):
+        make_training_env(2, 0, action_repeat=7, duration=0.05)
+
+
+def test_hyperparameters_rl_zoo_format_and_unknown_keys(tmp_path):
+    from stable_baselines3 import SAC
+
+    for algo in ("sac", "td3", "ppo", "tqc"):
+        hp = load_hyperparams(algo)
+        assert hp["policy"] == "MlpPolicy" and "n_timesteps" in hp
+    ours, kwargs = split_hyperparams(SAC, load_hyperparams("sac"))
+    assert kwargs["policy_kwargs"] == {"net_arch": [128, 128]} and "n_timesteps" not in kwargs
+    bad = tmp_path / "bad.yml"
+    bad.write_text("MRDamperForceTracking-v0:\n  policy: MlpPolicy\n  learning_rat: 0.001\n")
+    with pytest.raises(ValueError, match="learning_rat"):
+        split_hyperparams(SAC, load_hyperparams("sac", bad))
+    with pytest.raises(SystemExit, match="learning_rat"):
+        main(["train", "--algo", "sac", "--config", str(bad), "--out", str(tmp_path / "x"), *TINY])
+    wrong = tmp_path / "wrong.yml"
+    wrong.write_text("Pendulum-v1:\n  policy: MlpPolicy\n")
+    with pytest.raises(ValueError, match="MRDamperForceTracking-v0"):
+        load_hyperparams("sac", wrong)
+
+
+def test_unknown_algorithm_is_a_clear_error(capsys, tmp_path):
+    with pytest.raises(SystemExit):
+        main(["train", "--algo", "dqn2", "--out", str(tmp_path)])
+    err = capsys.readouterr().err
+    assert "dqn2" in err and "sac" in err
+
+
+def test_evaluate_takes_an_agent_folder(ppo_run, tmp_path):
+    argv = ["evaluate", "--plants", "hammerstein", "--references", "reachable", "--excitations", "road"]
+    argv += ["--seeds", "1", "--duration", "0.02", "--settle", "0.0", "--policies", "pid", "--no-plots", "--quiet"]
+    assert main([*argv, "--agent", f"ppo={ppo_run}", "--out", str(tmp_path)]) == 0
+    rows = json.loads((tmp_path / "results.json").read_text())["results"]
+    assert [r["policy"] for r in rows] == ["pid", "ppo"]
+
+
+def test_importing_the_agents_package_does_not_import_torch():
+    code = "import sys, agents.policy, agents.residual, agents.train; print('torch' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "False"
