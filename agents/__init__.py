@@ -1,1 +1,11 @@
-"""RL agents (Stable-Baselines3: SAC, TD3, PPO) trained on the env's reward — built in a later issue."""
+"""RL agents on the env's reward (Stable-Baselines3), in the same loop as the model-based controllers.
+
+* ``mrdamper train`` (:mod:`agents.train`): SAC, TD3, PPO (SB3) and TQC (sb3-contrib) from rl-zoo3 YAML files
+  (:file:`agents/hyperparams`), on the native vector env (:mod:`agents.envs`), residual on the cascade or the
+  PID and with action repeat (:mod:`agents.residual`);
+* ``mrdamper sweep`` (:mod:`agents.sweep`): Optuna over the hyperparameters, journal file or RDB storage;
+* :class:`agents.policy.AgentPolicy`: a trained agent as a ``predict`` policy on raw observations, and the
+  shipped agents (:file:`agents/trained`, ``mrdamper evaluate --policies NAME``).
+
+Importing this package (or :mod:`agents.policy`) does not import torch or SB3; training does.
+"""

@@ -23,6 +23,22 @@ from agents.residual import ActionComposer, make_base
 
 #: the files of a trained agent's folder
 MODEL_FILE, STATS_FILE, META_FILE = "agent.zip", "vecnormalize.pkl", "agent.json"
+#: the agents shipped with the package, one folder each (``mrdamper evaluate --policies NAME``)
+TRAINED = Path(__file__).resolve().parent / "trained"
+
+
+def shipped_agents() -> list[str]:
+    """Names of the shipped agents (folders of :data:`TRAINED` holding an agent)."""
+    if not TRAINED.is_dir():
+        return []
+    return sorted(p.name for p in TRAINED.iterdir() if (p / META_FILE).is_file() and (p / MODEL_FILE).is_file())
+
+
+def rl_available() -> bool:
+    """Whether Stable-Baselines3 (and torch) can be imported, without importing them."""
+    import importlib.util
+
+    return importlib.util.find_spec("stable_baselines3") is not None and importlib.util.find_spec("torch") is not None
 
 
 class AgentPolicy:

@@ -27,6 +27,7 @@ import math
 import platform
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -41,8 +42,8 @@ HYPERPARAMS = Path(__file__).resolve().parent / "hyperparams"
 ZOO_KEYS = ("n_timesteps", "policy", "n_envs", "normalize", "policy_kwargs")
 #: rl-zoo3 keys the trainer does not support
 UNSUPPORTED_ZOO_KEYS = ("frame_stack", "env_wrapper", "vec_env_wrapper", "callback", "n_eval_envs")
-#: the evaluation scenario of the periodic evaluation (reachable reference: the RMSE is the controller's)
-EVAL_ENV_KWARGS = {"plant": "hammerstein", "reference": "reachable", "excitation": "road", "duration": 0.5}
+#: the periodic evaluation's scenario (reachable reference: the RMSE is the controller's), on the training plant
+EVAL_ENV_KWARGS = {"reference": "reachable", "excitation": "road", "duration": 0.5}
 
 
 def load_hyperparams(algo: str, config: Path | None = None) -> dict[str, Any]:
@@ -158,25 +159,37 @@ def _versions() -> dict[str, str]:
     }
 
 
-def train(args: argparse.Namespace) -> Path:
-    """Train (or resume) one agent; returns the output folder."""
+def train(
+    args: argparse.Namespace,
+    overrides: dict[str, Any] | None = None,
+    on_eval: Callable[[int, dict[str, float]], None] | None = None,
+) -> tuple[Path, dict[str, float]]:
+    """Train (or resume) one agent; returns the output folder and the final evaluation (RMSE N, return).
+
+    ``overrides`` replace entries of the YAML's hyperparameters; ``on_eval(timesteps, metrics)`` is called
+    after each periodic evaluation (a sweep reports to its trial there, and may raise to prune it)."""
     from stable_baselines3.common.callbacks import BaseCallback, CallbackList, CheckpointCallback
     from stable_baselines3.common.vec_env import VecNormalize
 
     from agents.envs import make_training_env, training_env_kwargs
 
     cls = algorithm(args.algo)
-    hp = load_hyperparams(args.algo, args.config)
+    hp = {**load_hyperparams(args.algo, args.config), **(overrides or {})}
     ours, algo_kwargs = split_hyperparams(cls, hp)
     n_envs = args.n_envs or int(ours.get("n_envs", 8))
     timesteps = args.timesteps or int(float(ours.get("n_timesteps", 1e5)))
     env_kwargs = training_env_kwargs(**args.env_kwargs)
+    eval_kwargs = {**EVAL_ENV_KWARGS, "plant": env_kwargs["plant"]}
+    if "current_max" in env_kwargs:
+        eval_kwargs["current_max"] = env_kwargs["current_max"]
     env = make_training_env(n_envs, args.seed, args.residual, args.action_repeat, args.residual_scale, **env_kwargs)
     ts = float(env.venv.venv.ts)
     if args.horizon is not None:
         algo_kwargs["gamma"] = math.exp(-args.action_repeat * ts / args.horizon)
     out = Path(args.out)
     normalize = _literal(ours.get("normalize", False), "normalize")
+    if isinstance(normalize, dict) and normalize.get("norm_reward", True) and "gamma" in algo_kwargs:
+        normalize["gamma"] = float(algo_kwargs["gamma"])  # the return VecNormalize scales by is the agent's
     if args.resume:
         if not (out / MODEL_FILE).is_file():
             raise ValueError(f"--resume: no {MODEL_FILE} in {out}")
@@ -200,6 +213,7 @@ def train(args: argparse.Namespace) -> Path:
     out.mkdir(parents=True, exist_ok=True)
     meta = {
         "algo": args.algo,
+        "evaluation_env_kwargs": eval_kwargs,
         "command": "mrdamper " + " ".join(sys.argv[1:]) if sys.argv[1:2] == ["train"] else "mrdamper train",
         "seed": args.seed,
         "n_envs": n_envs,
@@ -230,7 +244,7 @@ def train(args: argparse.Namespace) -> Path:
             if self.num_timesteps >= self._next:
                 self._next = self.num_timesteps + args.eval_freq
                 policy = live_policy(self.model, env, args.residual_scale, args.action_repeat)
-                m = evaluate_agent(policy, args.eval_seeds, EVAL_ENV_KWARGS)
+                m = evaluate_agent(policy, args.eval_seeds, eval_kwargs)
                 self.logger.record("eval/rmse_N", m["rmse"])
                 self.logger.record("eval/return", m["return"])
                 self.rows.append({"timesteps": self.num_timesteps, **m})
@@ -238,6 +252,8 @@ def train(args: argparse.Namespace) -> Path:
                     w = csv.DictWriter(f, fieldnames=["timesteps", "rmse", "return"])
                     w.writeheader()
                     w.writerows(self.rows)
+                if on_eval is not None:
+                    on_eval(self.num_timesteps, m)
             return True
 
     checkpoints = CheckpointCallback(max(args.checkpoint_freq // n_envs, 1), str(out / "checkpoints"), "agent")
@@ -257,15 +273,15 @@ def train(args: argparse.Namespace) -> Path:
     (out / META_FILE).write_text(json.dumps(meta, indent=1) + "\n")
     import gymnasium as gym
 
-    probe = gym.make(ENV_ID, **EVAL_ENV_KWARGS)
-    final = evaluate_agent(AgentPolicy.load(out, probe), args.eval_seeds, EVAL_ENV_KWARGS)
+    probe = gym.make(ENV_ID, **eval_kwargs)
+    final = evaluate_agent(AgentPolicy.load(out, probe), args.eval_seeds, eval_kwargs)
     probe.close()
     print(
         f"{args.algo}: {meta['timesteps']} steps in {meta['wall_time_s']:.0f} s; "
         f"evaluation RMSE {final['rmse']:.1f} N, return {final['return']:.2f}; wrote {out}"
     )
     env.close()
-    return out
+    return out, final
 
 
 # ---- CLI -----------------------------------------------------------------------------------------
@@ -282,6 +298,13 @@ def _env_kwargs(text: str) -> dict[str, Any]:
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--algo", required=True, type=str.lower, choices=ALGORITHMS, help="the algorithm")
     parser.add_argument("--config", type=Path, help="rl-zoo3 hyperparameter YAML (default agents/hyperparams/ALGO.yml)")
+    parser.add_argument("--out", type=Path, required=True, help="output folder")
+    parser.add_argument("--resume", action="store_true", help="continue the run in --out")
+    add_training_arguments(parser)
+
+
+def add_training_arguments(parser: argparse.ArgumentParser) -> None:
+    """The settings of one training run that ``mrdamper sweep`` shares."""
     parser.add_argument("--residual", default="none", choices=RESIDUAL_BASES, help="base policy of a residual agent")
     parser.add_argument(
         "--residual-scale", type=float, default=DEFAULT_RESIDUAL_SCALE, help="bound of the residual correction"
@@ -295,20 +318,32 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--eval-freq", type=int, default=20000, help="agent steps between evaluations")
     parser.add_argument("--eval-seeds", type=int, default=2, help="episodes per evaluation (fixed seeds)")
     parser.add_argument("--checkpoint-freq", type=int, default=50000, help="agent steps between checkpoints")
-    parser.add_argument("--out", type=Path, required=True, help="output folder")
-    parser.add_argument("--resume", action="store_true", help="continue the run in --out")
     parser.add_argument("--no-progress", dest="progress", action="store_false", help="no progress bar")
 
 
-def run(args: argparse.Namespace) -> int:
+def check_training_arguments(args: argparse.Namespace) -> None:
+    """``SystemExit`` with a clear message for out-of-range settings."""
     for name in ("timesteps", "n_envs", "eval_seeds"):
         value = getattr(args, name)
         if value is not None and value < 1:
             raise SystemExit(f"--{name.replace('_', '-')} must be at least 1")
     if args.horizon is not None and not args.horizon > 0:
         raise SystemExit("--horizon must be a positive number of seconds")
+
+
+def run(args: argparse.Namespace) -> int:
+    check_training_arguments(args)
     try:
         train(args)
     except ValueError as exc:
         raise SystemExit(f"mrdamper train: {exc}") from None
     return 0
+
+
+def write_hyperparams(path: Path, hp: dict[str, Any]) -> Path:
+    """An rl-zoo3 YAML (keyed by env id) that ``mrdamper train --config`` and rl-zoo3 read."""
+    import yaml
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(yaml.safe_dump({ENV_ID: hp}, sort_keys=False))
+    return path

@@ -81,8 +81,15 @@ class Scenario:
         }
 
 
+def default_policies() -> list[str]:
+    """The model-based policies and, where Stable-Baselines3 is installed, the shipped RL agents."""
+    from agents.policy import rl_available, shipped_agents
+
+    return list(POLICIES) + (shipped_agents() if rl_available() else [])
+
+
 def make_policy(name: str, env: Any) -> Any:
-    """A model-based policy by name, built from the env's documented interface."""
+    """A model-based policy or a shipped agent (:mod:`agents.trained`) by name, built for ``env``."""
     from controllers.baselines import (
         ClippedOptimalPolicy,
         ConstantCurrentPolicy,
@@ -105,7 +112,11 @@ def make_policy(name: str, env: Any) -> Any:
         return ConstantCurrentPolicy.from_env(env, 0.0)
     if name == "passive-on":
         return ConstantCurrentPolicy.from_env(env, env.current_max)
-    accepted = ", ".join(POLICIES + EXTRA_POLICIES)
+    from agents.policy import TRAINED, AgentPolicy, shipped_agents
+
+    if name in shipped_agents():
+        return AgentPolicy.load(TRAINED / name, env)
+    accepted = ", ".join(POLICIES + EXTRA_POLICIES + tuple(shipped_agents()))
     raise ValueError(f"unknown policy {name!r}; accepted: {accepted} (RL agents: --agent NAME=ALGO:PATH)")
 
 
@@ -348,15 +359,16 @@ def _list(kind: str, accepted: Sequence[str] | None = None) -> Callable[[str], l
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from agents.policy import shipped_agents
     from mr_env.plants import VARIATIONS, plant_names
     from mr_env.signals.disturbances import DISTURBANCES
     from mr_env.signals.references import REFERENCES
 
     parser.add_argument(
         "--policies",
-        type=_list("policy", POLICIES + EXTRA_POLICIES),
-        default=list(POLICIES),
-        help=f"comma-separated model-based policies (default: {','.join(POLICIES)}; also: {','.join(EXTRA_POLICIES)})",
+        type=_list("policy", POLICIES + EXTRA_POLICIES + tuple(shipped_agents())),
+        default=default_policies(),
+        help=f"comma-separated policies (default: {','.join(default_policies())}; also: {','.join(EXTRA_POLICIES)})",
     )
     parser.add_argument(
         "--agent",

@@ -140,3 +140,56 @@ def test_importing_the_agents_package_does_not_import_torch():
     code = "import sys, agents.policy, agents.residual, agents.train; print('torch' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "False"
+
+
+def test_sweep_two_trials_on_journal_storage(tmp_path):
+    """``mrdamper sweep`` on a journal file; its best trial is a YAML that ``mrdamper train --config`` takes."""
+    out = tmp_path / "sweep"
+    argv = ["sweep", "--algo", "ppo", "--trials", "2", "--timesteps", "256", *TINY, "--out", str(out), "--no-progress"]
+    assert main(argv) == 0
+    assert (out / "sweep.journal").stat().st_size > 0
+    hp = load_hyperparams("ppo", out / "best.yml")
+    assert 1e-4 <= hp["learning_rate"] <= 2e-3 and "net_arch" in hp["policy_kwargs"]
+    assert (
+        main(
+            ["sweep", "--algo", "ppo", "--trials", "1", "--timesteps", "256", *TINY, "--out", str(out), "--no-progress"]
+        )
+        == 0
+    )
+    import optuna
+    from optuna.storages import JournalStorage
+    from optuna.storages.journal import JournalFileBackend
+
+    study = optuna.load_study(
+        study_name="mrdamper-ppo", storage=JournalStorage(JournalFileBackend(str(out / "sweep.journal")))
+    )
+    assert len(study.trials) == 3  # the second worker continued the same study
+    run = tmp_path / "from-best"
+    assert (
+        main(
+            [
+                "train",
+                "--algo",
+                "ppo",
+                "--config",
+                str(out / "best.yml"),
+                "--timesteps",
+                "256",
+                *TINY,
+                "--out",
+                str(run),
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
+
+
+def test_learning_curves_figure(ppo_run, tmp_path):
+    from agents.curves import main as curves
+
+    out = tmp_path / "curves.png"
+    assert curves([str(ppo_run), "--out", str(out)]) == 0
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    with pytest.raises(SystemExit, match="learning curves"):
+        curves([str(tmp_path), "--out", str(out)])

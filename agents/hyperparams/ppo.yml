@@ -3,7 +3,7 @@ MRDamperForceTracking-v0:
   n_timesteps: !!float 1e6
   policy: 'MlpPolicy'
   n_envs: 16
-  normalize: "dict(norm_obs=True, norm_reward=False)"
+  normalize: "dict(norm_obs=True, norm_reward=True, gamma=0.98)"
   n_steps: 256
   batch_size: 512
   n_epochs: 10

@@ -3,7 +3,7 @@ MRDamperForceTracking-v0:
   n_timesteps: !!float 2e5
   policy: 'MlpPolicy'
   n_envs: 16
-  normalize: "dict(norm_obs=True, norm_reward=False)"
+  normalize: "dict(norm_obs=True, norm_reward=True, gamma=0.98)"
   learning_rate: !!float 1e-3
   buffer_size: 200000
   batch_size: 256

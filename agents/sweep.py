@@ -1,0 +1,112 @@
+"""``mrdamper sweep``: Optuna over an algorithm's hyperparameters, on the periodic evaluation's RMSE.
+
+    mrdamper sweep --algo sac --trials 20 --timesteps 50000                 # local journal file
+    mrdamper sweep --algo sac --trials 20 --storage postgresql://user:pw@host/db   # many workers, one study
+
+TPE sampler, median pruner on the periodic evaluation (``mrdamper train --eval-freq``): a trial whose RMSE
+after some steps is worse than the median of the trials before it at that point stops there. The default
+storage is a journal file (``<out>/sweep.journal``: embedded, nothing to start); any Optuna RDB URL lets
+workers on many machines share one study (run the same command on each). The best trial so far is written as
+``<out>/best.yml``, an rl-zoo3 file that ``mrdamper train --config`` takes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import math
+from pathlib import Path
+from typing import Any
+
+from agents.policy import ALGORITHMS
+from agents.train import add_training_arguments, check_training_arguments
+
+
+def suggest(trial: Any, algo: str) -> dict[str, Any]:
+    """The hyperparameters of one trial (rl-zoo3 names; ``policy_kwargs`` as rl-zoo3's string)."""
+    width = trial.suggest_categorical("width", [64, 128, 256])
+    hp: dict[str, Any] = {
+        "learning_rate": trial.suggest_float("learning_rate", 1e-4, 2e-3, log=True),
+        "gamma": trial.suggest_float("gamma", 0.9, 0.995),
+    }
+    if algo == "ppo":
+        hp["n_steps"] = trial.suggest_categorical("n_steps", [128, 256, 512])
+        hp["ent_coef"] = trial.suggest_float("ent_coef", 1e-6, 1e-2, log=True)
+        hp["clip_range"] = trial.suggest_categorical("clip_range", [0.1, 0.2, 0.3])
+        log_std = trial.suggest_float("log_std_init", -3.0, 0.0)
+        hp["policy_kwargs"] = f"dict(net_arch=[{width}, {width}], log_std_init={log_std:.3f})"
+    else:
+        hp["batch_size"] = trial.suggest_categorical("batch_size", [128, 256, 512])
+        hp["tau"] = trial.suggest_float("tau", 0.002, 0.05, log=True)
+        hp["policy_kwargs"] = f"dict(net_arch=[{width}, {width}])"
+    return hp
+
+
+def sweep(args: argparse.Namespace) -> Any:
+    """Run ``args.trials`` trials of the study (created or continued); returns the study."""
+    import optuna
+
+    from agents.train import load_hyperparams, train, write_hyperparams
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    storage = args.storage or str(out / "sweep.journal")
+    if "://" not in storage:
+        from optuna.storages import JournalStorage
+        from optuna.storages.journal import JournalFileBackend
+
+        storage = JournalStorage(JournalFileBackend(storage))
+    study = optuna.create_study(
+        study_name=args.study or f"mrdamper-{args.algo}",
+        storage=storage,
+        load_if_exists=True,
+        direction="minimize",
+        sampler=optuna.samplers.TPESampler(seed=args.seed),
+        pruner=optuna.pruners.MedianPruner(n_startup_trials=2, n_warmup_steps=0),
+    )
+    base = load_hyperparams(args.algo, args.config)
+
+    def objective(trial: optuna.Trial) -> float:
+        hp = suggest(trial, args.algo)
+        targs = copy.copy(args)
+        targs.out, targs.resume, targs.config = out / f"trial-{trial.number}", False, args.config
+
+        def report(step: int, metrics: dict[str, float]) -> None:
+            trial.report(metrics["rmse"], step)
+            if trial.should_prune():
+                raise optuna.TrialPruned()
+
+        _, final = train(targs, overrides=hp, on_eval=report)
+        trial.set_user_attr("hyperparameters", {**base, **hp})
+        return final["rmse"] if math.isfinite(final["rmse"]) else float("inf")
+
+    study.optimize(objective, n_trials=args.trials)
+    done = [t for t in study.trials if t.value is not None]
+    if done:
+        best = min(done, key=lambda t: t.value)
+        path = write_hyperparams(out / "best.yml", best.user_attrs["hyperparameters"])
+        print(f"best trial {best.number}: RMSE {best.value:.1f} N; wrote {path} (mrdamper train --config {path})")
+    return study
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--algo", required=True, type=str.lower, choices=ALGORITHMS, help="the algorithm")
+    parser.add_argument("--trials", type=int, default=10, help="trials to run in this worker (default 10)")
+    parser.add_argument(
+        "--storage", help="Optuna storage: a journal file path or an RDB URL (default <out>/sweep.journal)"
+    )
+    parser.add_argument("--study", help="study name (default mrdamper-ALGO)")
+    parser.add_argument("--config", type=Path, help="rl-zoo3 YAML the trials start from (default the shipped one)")
+    parser.add_argument("--out", type=Path, default=Path("runs/sweep"), help="folder for the trials and best.yml")
+    add_training_arguments(parser)  # the settings of every trial (see mrdamper train)
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.trials < 1:
+        raise SystemExit("--trials must be at least 1")
+    check_training_arguments(args)
+    try:
+        sweep(args)
+    except ValueError as exc:
+        raise SystemExit(f"mrdamper sweep: {exc}") from None
+    return 0

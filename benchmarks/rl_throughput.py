@@ -1,0 +1,93 @@
+"""Training speed of SB3 on our env against Pendulum-v1, same algorithm, hyperparameters and ``n_envs``, in one run.
+
+* PPO: env-steps/s of ``PPO.learn`` on ``mrdamper train``'s env (the native vector env through
+  :class:`mr_env.sb3.Sb3VecEnv`, action repeat 1, the shipped PPO hyperparameters) and on Pendulum-v1 with
+  SB3's ``make_vec_env`` (DummyVecEnv); the ratio (goal ≥ 1.0).
+* SAC: the same, and the share of SAC's wall time spent stepping the env.
+
+    python benchmarks/rl_throughput.py --json results/rl_throughput.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.vec_env import VecEnvWrapper
+
+from agents.envs import make_training_env
+from agents.policy import algorithm
+from agents.train import load_hyperparams, split_hyperparams
+
+
+class StepTimer(VecEnvWrapper):
+    """Counts the wall time spent in ``reset`` and ``step`` (the env's share of training)."""
+
+    def __init__(self, venv: Any) -> None:
+        super().__init__(venv)
+        self.spent = 0.0
+
+    def reset(self):
+        tic = time.perf_counter()
+        out = self.venv.reset()
+        self.spent += time.perf_counter() - tic
+        return out
+
+    def step_wait(self):
+        tic = time.perf_counter()
+        out = self.venv.step_wait()
+        self.spent += time.perf_counter() - tic
+        return out
+
+
+def rate(algo: str, env: Any, steps: int) -> tuple[float, float]:
+    """(env-steps/s, share of wall time in the env) of ``algo`` learning ``steps`` steps on ``env``."""
+    cls = algorithm(algo)
+    ours, kwargs = split_hyperparams(cls, load_hyperparams(algo))
+    kwargs.pop("learning_starts", None)
+    timed = StepTimer(env)
+    model = cls(ours.get("policy", "MlpPolicy"), timed, seed=0, device="cpu", verbose=0, **kwargs)
+    timed.spent = 0.0
+    tic = time.perf_counter()
+    model.learn(steps)  # includes the first reset, as every training run does
+    wall = time.perf_counter() - tic
+    return model.num_timesteps / wall, timed.spent / wall
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--n-envs", type=int, default=16, help="rows / envs (default 16)")
+    parser.add_argument("--ppo-steps", type=int, default=65536, help="PPO env-steps per run (default 65536)")
+    parser.add_argument("--sac-steps", type=int, default=4000, help="SAC env-steps per run (default 4000)")
+    parser.add_argument("--json", type=Path, help="write the figures to this JSON file")
+    args = parser.parse_args(argv)
+    out: dict[str, Any] = {"n_envs": args.n_envs}
+    print(f"SB3 training env-steps/s, n_envs = {args.n_envs}, the shipped hyperparameters")
+    for algo, steps in (("ppo", args.ppo_steps), ("sac", args.sac_steps)):
+        ours, ours_env = rate(algo, make_training_env(args.n_envs, 0, action_repeat=1), steps)
+        pend, pend_env = rate(algo, make_vec_env("Pendulum-v1", n_envs=args.n_envs, seed=0), steps)
+        out[algo] = {
+            "ours": ours,
+            "pendulum": pend,
+            "ratio": ours / pend,
+            "env_share": ours_env,
+            "pendulum_env_share": pend_env,
+        }
+        goal = " (goal >= 1.0)" if algo == "ppo" else ""
+        print(
+            f"  {algo.upper()}: ours {ours:8.0f}, Pendulum-v1 {pend:8.0f}, ratio {ours / pend:.2f}{goal}; "
+            f"time in the env {ours_env:.0%} (Pendulum {pend_env:.0%})"
+        )
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(out, indent=2))
+        print(f"wrote {args.json}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
