@@ -193,3 +193,24 @@ def test_learning_curves_figure(ppo_run, tmp_path):
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     with pytest.raises(SystemExit, match="learning curves"):
         curves([str(tmp_path), "--out", str(out)])
+
+
+def test_shipped_agents_load_by_name_and_describe_their_training():
+    from agents.policy import TRAINED, shipped_agents
+    from controllers.evaluate import default_policies, make_policy
+
+    names = shipped_agents()
+    assert {"sac", "ppo", "residual-sac"} <= set(names)
+    assert set(names) <= set(default_policies())
+    env = gym.make(ENV_ID, duration=0.005)
+    for name in names:
+        meta = json.loads((TRAINED / name / "agent.json").read_text())
+        assert meta["command"].startswith("mrdamper train") and meta["timesteps"] > 0 and meta["wall_time_s"] > 0
+        assert meta["wall_time_s"] <= 1800  # each shipped agent trains in 30 min on this 2-core CPU
+        assert {"stable_baselines3", "torch"} <= set(meta["versions"])
+        assert (TRAINED / name / "agent.zip").stat().st_size < 5_000_000  # small zips
+        policy = make_policy(name, env)
+        obs, _ = env.reset(seed=0)
+        a, _ = policy.predict(obs, None, np.array([True]))
+        assert a.shape == (1,) and np.all(np.abs(a) <= 1.0)
+    env.close()
