@@ -20,11 +20,13 @@ NAME=FOLDER``.
 from __future__ import annotations
 
 import argparse
+import copy
 import csv
 import inspect
 import json
 import math
 import platform
+import shlex
 import sys
 import time
 from collections.abc import Callable
@@ -174,6 +176,15 @@ def train(
     from agents.envs import make_training_env, training_env_kwargs
 
     cls = algorithm(args.algo)
+    previous: dict[str, Any] = {}
+    if args.resume and (Path(args.out) / META_FILE).is_file():
+        # the run's own settings, whatever this command line says: the model was built for them
+        previous = json.loads((Path(args.out) / META_FILE).read_text())
+        if previous.get("algo") != args.algo:
+            raise ValueError(f"--resume: {args.out} holds a {previous.get('algo')} agent, not {args.algo}")
+        args = copy.copy(args)
+        args.residual, args.residual_scale = previous["residual"], previous["residual_scale"]
+        args.action_repeat, args.env_kwargs = previous["action_repeat"], previous["env_kwargs"]
     hp = {**load_hyperparams(args.algo, args.config), **(overrides or {})}
     ours, algo_kwargs = split_hyperparams(cls, hp)
     n_envs = args.n_envs or int(ours.get("n_envs", 8))
@@ -211,10 +222,13 @@ def train(
         if args.residual != "none":
             zero_output_layer(model)
     out.mkdir(parents=True, exist_ok=True)
+    argv = getattr(args, "_argv", None) or sys.argv[1:]
+    command = "mrdamper " + " ".join(shlex.quote(a) for a in argv) if argv[:1] == ["train"] else "mrdamper train"
     meta = {
         "algo": args.algo,
         "evaluation_env_kwargs": eval_kwargs,
-        "command": "mrdamper " + " ".join(sys.argv[1:]) if sys.argv[1:2] == ["train"] else "mrdamper train",
+        "command": previous.get("command") or command,
+        "resumed_with": [*previous.get("resumed_with", []), command] if args.resume else [],
         "seed": args.seed,
         "n_envs": n_envs,
         "residual": args.residual,
@@ -265,8 +279,7 @@ def train(
         reset_num_timesteps=not args.resume,
     )
     meta["timesteps"] = int(model.num_timesteps)
-    before = json.loads((out / META_FILE).read_text()).get("wall_time_s", 0.0) if args.resume else 0.0
-    meta["wall_time_s"] = round(time.time() - tic + float(before), 1)
+    meta["wall_time_s"] = round(time.time() - tic + float(previous.get("wall_time_s", 0.0)), 1)
     model.save(out / MODEL_FILE)
     if _stats(env) is not None:
         env.save(str(out / STATS_FILE))

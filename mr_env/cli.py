@@ -49,6 +49,7 @@ def main(argv: list[str] | None = None) -> int:
     only = argv[0] if argv and argv[0] in SUBCOMMANDS else None
     parser = build_parser(only)
     args = parser.parse_args(argv)
+    args._argv = argv  # the exact command line, for the records a job writes (mrdamper train's agent.json)
     if args.command is None:
         parser.print_help()
         return 0

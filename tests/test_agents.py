@@ -46,6 +46,9 @@ def test_resume_continues_the_run(ppo_run):
     assert main(argv) == 0
     meta = json.loads((ppo_run / "agent.json").read_text())
     assert meta["timesteps"] >= before + 512
+    assert "--resume" not in meta["command"] and "--resume" in meta["resumed_with"][-1]
+    with pytest.raises(SystemExit, match="holds a ppo agent"):
+        main(["train", "--algo", "sac", "--timesteps", "64", *TINY, "--out", str(ppo_run), "--resume"])
 
 
 def test_loaded_agent_runs_and_holds_its_action(ppo_run):
