@@ -1,6 +1,7 @@
 # Residual SAC on the cascade (mrdamper train --algo sac --residual cascade --config agents/hyperparams/residual-sac.yml).
-# As sac.yml but without reward normalisation: the base already tracks to about 1 N, and a normalised
-# reward made the correction noisier (1.7 N against 1.1 N after 150k steps, residual-sac's agent.json).
+# As sac.yml but without reward normalisation: the base already tracks to about 1 N, and a normalised reward
+# made the correction noisier. Final evaluation line after 150k steps: 1.7 N with sac.yml
+# (mrdamper train --algo sac --residual cascade --timesteps 150000), 1.1 N with this file.
 MRDamperForceTracking-v0:
   n_timesteps: !!float 2e5
   policy: 'MlpPolicy'
