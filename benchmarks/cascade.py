@@ -10,6 +10,8 @@ excitations sine-0.052 … sine-0.524, road × variations none, temperature, deg
   structure (``cascade-paper``) beside them, and the targets:
   ≤ 40 N on hammerstein/sine/sine-0.131/paper (goal 20), ≤ 10 N on every reachable scenario, ≤ 1.5× its
   nominal RMSE under temperature or degradation; then the count of scenarios lost.
+* then where the error sits on hammerstein/sine/sine-0.131 (:func:`lag_bound`): the share of the squared
+  error that accrues while the current is already saturated in the direction that reduces it.
 * ``--sweep N``: Optuna (TPE) over the cascade's per-sample gains (c·ts, m·ts, ω_o·ts, ω_i·ts) and its
   hold force D per A, on the same scenarios (shorter episodes, one seed); the objective is the geometric
   mean of the RMSE over the scenarios, so no single scenario is tuned for. ``--storage`` takes a journal
@@ -94,7 +96,12 @@ def table(args: argparse.Namespace) -> dict[str, Any]:
     values = iter(run_all(jobs, args.jobs))
     measured = [{p: next(values) for p in policies} for _ in scen]
     out = report(scen, measured)
-    return {"seeds": args.seeds, "duration_s": args.duration, **out}
+    bound = lag_bound(args.seeds, args.duration)
+    print(
+        f"hammerstein/sine/sine-0.131: {bound['share_saturated']:.0%} of the cascade's squared error accrues with the "
+        f"current saturated in the direction that reduces it; the rest is {bound['rmse_rest']:.1f} N RMSE"
+    )
+    return {"seeds": args.seeds, "duration_s": args.duration, **out, "lag_bound": bound}
 
 
 def report(scen: list[Scenario], measured: list[dict[str, float]]) -> dict[str, Any]:
@@ -139,6 +146,31 @@ def report(scen: list[Scenario], measured: list[dict[str, float]]) -> dict[str, 
     for name in behind:
         print(f"  {name}")
     return {"rows": rows, "lost": lost, "missed": missed, "paper_better": behind}
+
+
+def lag_bound(seeds: int, duration: float) -> dict[str, float]:
+    """Where the cascade's error sits on hammerstein/sine/sine-0.131: the share of its squared error that
+    accrues while the current is already saturated in the direction that reduces the error (nothing causal
+    could do more at those instants), and the RMSE (N) of the rest."""
+    import gymnasium as gym
+
+    import mr_env
+    from controllers.cascade import CascadePolicy
+
+    scenario = Scenario("hammerstein", "sine", "sine-0.131", "paper", "none")
+    venv = gym.make_vec(mr_env.ENV_ID, num_envs=seeds, **scenario.env_kwargs(duration))
+    ep = run_policy(venv, CascadePolicy.from_env(venv))
+    i_max = venv.current_max
+    venv.close()
+    m = ep.t >= 0.1
+    e, v, i = (ep.reference - ep.force)[m], ep.velocity[m], ep.current[m]
+    more = e * np.sign(v) > 0  # the force grows with the current in the direction of the velocity
+    at_limit = np.where(more, i >= i_max - 1e-9, i <= 1e-9)
+    sse = e**2
+    return {
+        "share_saturated": float(sse[at_limit].sum() / sse.sum()),
+        "rmse_rest": float(np.sqrt(sse[~at_limit].sum() / sse.size)),
+    }
 
 
 def sweep(args: argparse.Namespace) -> dict[str, Any]:
