@@ -1,10 +1,12 @@
 """Throughput of MRDamperForceTracking-v0 beside Gymnasium's references, all measured in the same run.
 
 * single env (default Hammerstein plant, and the linear block) vs ``Pendulum-v1``: µs per ``env.step``
-  through ``gymnasium.make`` (same wrappers), median of repeats; target ratio ≤ 1;
+  through ``gymnasium.make`` (same wrappers), median of repeats; target ratio ≤ 1 (goal 0.7); and the same
+  with each episode's reset spread over its steps (15000 for ours, 200 for Pendulum-v1);
 * native vector env at N = 1024 vs Gymnasium's ``CartPoleVectorEnv`` at N = 1024: env-steps/s of
   stepping within episodes (target ours ≥ 0.5 × CartPole), and separately the time of one reset of all
-  rows (each row's signals and reachable band are drawn for the whole episode at reset);
+  rows (each row's signals, the plant's memory and the reachable band are drawn for the whole episode at
+  reset) for the default env and for random scenarios (:data:`RESET_SCENARIOS`); target ≤ 0.2 s;
 * the cascade controller's compute per step (``predict`` on one observation, and per row on a batch of
   1024): the 10 kHz loop leaves 100 µs.
 
@@ -25,29 +27,40 @@ import numpy as np
 import mr_env
 
 
-def time_env(env_id: str, steps: int, repeats: int, **kwargs) -> float:
-    """Median µs per ``env.step`` over ``repeats`` runs of ``steps`` steps (resets excluded)."""
+def time_env(env_id: str, steps: int, repeats: int, **kwargs) -> tuple[float, float]:
+    """Median µs per ``env.step`` over ``repeats`` runs of ``steps`` steps (resets excluded), and the same with
+    each episode's reset spread over its steps (µs per step, amortised)."""
     env = gym.make(env_id, **kwargs)
     action = np.zeros(env.action_space.shape, dtype=np.float32)
     env.reset(seed=0)
-    runs = []
+    runs, resets = [], []
     for _ in range(repeats):
         done_steps, elapsed = 0, 0.0
         while done_steps < steps:
             t0 = time.perf_counter()
-            n = 0
+            n, ended = 0, False
             while done_steps + n < steps:
                 _, _, term, trunc, _ = env.step(action)
                 n += 1
                 if term or trunc:
+                    ended = True
                     break
             elapsed += time.perf_counter() - t0
             done_steps += n
-            if done_steps < steps:
+            if ended:  # (also when the run's last step ended the episode: the next repeat needs a fresh one)
+                t0 = time.perf_counter()
                 env.reset()
+                resets.append(time.perf_counter() - t0)
         runs.append(elapsed / steps * 1e6)
+    if not resets:  # episodes longer than the run: time a few resets on their own
+        for _ in range(3):
+            t0 = time.perf_counter()
+            env.reset()
+            resets.append(time.perf_counter() - t0)
+    episode = env.spec.max_episode_steps or env.unwrapped.n_steps
     env.close()
-    return float(np.median(runs))
+    step = float(np.median(runs))
+    return step, step + float(np.median(resets)) / episode * 1e6
 
 
 def time_vector(make, steps: int, repeats: int) -> float:
@@ -65,6 +78,36 @@ def time_vector(make, steps: int, repeats: int) -> float:
         runs.append(steps * n / (time.perf_counter() - t0))
     venv.close()
     return float(np.median(runs))
+
+
+#: Vector-env reset scenarios: the default env, and random references, δ and plant variation (the
+#: training distribution's randomness) on the paper's sine motion and on the road.
+RESET_SCENARIOS: dict[str, dict] = {
+    "default": {},
+    "random reference, δ, variation": {
+        "reference": "random_multisine",
+        "disturbance": "random_multisine",
+        "plant_variation": "random",
+    },
+    "reachable, road, random δ, variation": {
+        "reference": "reachable",
+        "excitation": "road",
+        "disturbance": "random_multisine",
+        "plant_variation": "random",
+    },
+}
+EPISODE_STEPS = 15000  # the default episode (1.5 s at 0.1 ms)
+
+
+def time_reset(n: int, kwargs: dict) -> float:
+    """Seconds for one reset of all ``n`` rows of the native vector env (after a first, warm-up reset)."""
+    venv = gym.make_vec(mr_env.ENV_ID, num_envs=n, vectorization_mode="vector_entry_point", **kwargs)
+    venv.reset(seed=0)
+    t0 = time.perf_counter()
+    venv.reset(seed=1)
+    seconds = time.perf_counter() - t0
+    venv.close()
+    return seconds
 
 
 def time_policy(n: int, steps: int, repeats: int) -> float:
@@ -95,19 +138,18 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
 
     parser_steps = args.steps
-    pendulum = time_env("Pendulum-v1", parser_steps, args.repeats)
-    ours = time_env(mr_env.ENV_ID, parser_steps, args.repeats)
-    linear = time_env(mr_env.ENV_ID, parser_steps, args.repeats, plant="linear", reference="sine", disturbance="paper")
+    pendulum, pendulum_amortised = time_env("Pendulum-v1", parser_steps, args.repeats)
+    ours, ours_amortised = time_env(mr_env.ENV_ID, parser_steps, args.repeats)
+    linear, _ = time_env(
+        mr_env.ENV_ID, parser_steps, args.repeats, plant="linear", reference="sine", disturbance="paper"
+    )
     from gymnasium.envs.classic_control.cartpole import CartPoleVectorEnv
 
     vec_steps = max(200, parser_steps // 20)
     cartpole = time_vector(lambda: CartPoleVectorEnv(num_envs=args.num_envs), vec_steps, args.repeats)
     vector = time_vector(lambda: gym.make_vec(mr_env.ENV_ID, num_envs=args.num_envs), vec_steps, args.repeats)
-    venv = gym.make_vec(mr_env.ENV_ID, num_envs=args.num_envs)
-    venv.reset(seed=0)
-    t0 = time.perf_counter()
-    venv.reset(seed=1)
-    reset_s = time.perf_counter() - t0
+    resets = {name: time_reset(args.num_envs, kwargs) for name, kwargs in RESET_SCENARIOS.items()}
+    reset_s = resets["default"]
     cascade_1 = time_policy(1, max(1000, parser_steps // 4), args.repeats)
     cascade_n = time_policy(args.num_envs, max(50, parser_steps // 200), args.repeats)
     result = {
@@ -121,7 +163,12 @@ def main(argv: list[str] | None = None) -> int:
         "mrdamper_vector_steps_per_s": vector,
         "ratio_vector_over_cartpole": vector / cartpole,
         "vector_reset_all_rows_s": reset_s,
-        "episode_steps": int(venv.n_steps),
+        "vector_reset_all_rows_s_by_scenario": resets,
+        "reset_scenarios": RESET_SCENARIOS,
+        "pendulum_us_per_step_with_resets": pendulum_amortised,
+        "mrdamper_hammerstein_us_per_step_with_resets": ours_amortised,
+        "ratio_with_resets": ours_amortised / pendulum_amortised,
+        "episode_steps": EPISODE_STEPS,
         "cascade_us_per_step_single": cascade_1,
         "cascade_us_per_step_per_row_batched": cascade_n,
         "steps": args.steps,
@@ -133,13 +180,21 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{'Pendulum-v1':<48} {pendulum:>10.2f}")
     print(f"{mr_env.ENV_ID + ' (hammerstein, default)':<48} {ours:>10.2f}   ratio {ours / pendulum:.2f} (target <= 1)")
     print(f"{mr_env.ENV_ID + ' (linear, sine, δ)':<48} {linear:>10.2f}   ratio {linear / pendulum:.2f}")
+    print(
+        f"{'with each reset spread over its episode':<48} {ours_amortised:>10.2f}   ratio "
+        f"{ours_amortised / pendulum_amortised:.2f} (Pendulum-v1 {pendulum_amortised:.2f})"
+    )
     print(f"\n{'vector env, N = ' + str(args.num_envs):<48} {'steps/s':>10}")
     print(f"{'CartPoleVectorEnv':<48} {cartpole:>10.3g}")
     print(
         f"{mr_env.ENV_ID + ' (native vector, within episodes)':<48} {vector:>10.3g}   "
         f"ratio {vector / cartpole:.2f} (target >= 0.5)"
     )
-    print(f"reset of all {args.num_envs} rows: {reset_s:.2f} s (once per episode of {venv.n_steps} steps)")
+    for name, seconds in resets.items():
+        print(
+            f"reset of all {args.num_envs} rows, {name}: {seconds:.2f} s "
+            f"(once per episode of {EPISODE_STEPS} steps; target <= 0.2 s)"
+        )
     print(
         f"\ncascade policy: {cascade_1:.1f} µs/step (one observation), "
         f"{cascade_n:.2f} µs/step per row at N = {args.num_envs}"

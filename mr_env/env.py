@@ -19,6 +19,11 @@ from mr_env.signals import SignalLike, make_disturbance, make_excitation, make_r
 #: Observations are clipped to ±OBS_BOUND (in normalised units) so they always lie in the space.
 OBS_BOUND = 10.0
 
+#: The episode series a single-env step reads (as Python floats, see ``reset``).
+_STEP_SERIES = (
+    "reference", "reference_raw", "reference_rate", "reference_acc", "band_low", "band_high", "delta", "x", "v", "noise"
+)  # fmt: skip
+
 
 class OBS(IntEnum):
     """Indices of the observation vector (see the env's docstring for units and scales)."""
@@ -324,17 +329,11 @@ class MRDamperForceTrackingEnv(PlantActionMap, gym.Env):
         self.reference, self.disturbance, self.excitation = cfg.reference, cfg.disturbance, cfg.excitation
         self.episode = cfg.make_episodes(self.plant, 1)
         ep = self.episode
-        # 1-D views of row 0 (the arrays are refilled in place at every reset)
-        self._ref, self._ref_raw, self._dref, self._ddref = (
-            ep.reference[0],
-            ep.reference_raw[0],
-            ep.reference_rate[0],
-            ep.reference_acc[0],
-        )
-        self._delta, self._x, self._v, self._noise = ep.delta[0], ep.x[0], ep.v[0], ep.noise[0]
-        self._lo, self._hi = ep.band_low[0], ep.band_high[0]
+        # 1-D views of row 0 for render() (the arrays are refilled in place at every reset)
+        self._ref, self._ref_raw = ep.reference[0], ep.reference_raw[0]
         self._step_plant = getattr(self.plant, "step_scalar", None) or self._step_batched
-        self._inv = cfg.inv_scales
+        self._memory: tuple[list[float], ...] | None = None  # the plant's memory of this episode (see reset)
+        self._inv_f = cfg.inv_scales.tolist()
         self.action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
         self.observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, shape=(len(OBS),), dtype=np.float32)
         self._force_hist = np.zeros(self.n_steps + 1)
@@ -349,12 +348,19 @@ class MRDamperForceTrackingEnv(PlantActionMap, gym.Env):
         ep = self.episode
         ep.draw(self._row, [self.np_random])
         self.plant.reset(self._row, None if ep.plant_scales is None else ep.plant_scales[self._row])
+        # The step reads this episode's row as Python floats: indexing a list and float arithmetic cost a
+        # fraction of NumPy scalars' (the same IEEE operations, so bitwise what the vector env computes).
+        self._f = {name: getattr(ep, name)[0].tolist() for name in _STEP_SERIES if name != "noise"}
+        if self.force_noise_std:
+            self._f["noise"] = ep.noise[0].tolist()
+        if ep.has_memory:
+            self._memory = (ep.a0[0].tolist(), ep.a1[0].tolist(), ep.a2[0].tolist())
         self._force = float(self.plant.force[0])
         self._force_hist[0] = self._force
         self._prev_action = 0.0
         self._action_physical = float(self.action_to_physical(0.0))
         self._k = 0
-        self._force_measured = self._force + self._noise[0] if self.force_noise_std else self._force
+        self._force_measured = self._force + self._f["noise"][0] if self.force_noise_std else self._force
         info = self._info()
         info["plant_scales"] = tuple(float(s) for s in ep.scales[0])
         return self._observation(), info
@@ -372,13 +378,19 @@ class MRDamperForceTrackingEnv(PlantActionMap, gym.Env):
             a = -1.0
         lo, hi = self.plant.action_low, self.plant.action_high
         u = lo + 0.5 * (a + 1.0) * (hi - lo)
-        x, v = self._x, self._v
-        self._force = force = self._step_plant(u, self._delta[k], x[k], v[k], x[k + 1], v[k + 1])
+        f = self._f
+        if self._memory is not None:
+            a0, a1, a2 = self._memory
+            force = self.plant.step_memory_scalar(u, f["delta"][k], a0[k], a1[k], a2[k])
+        else:
+            x, v = f["x"], f["v"]
+            force = self._step_plant(u, f["delta"][k], x[k], v[k], x[k + 1], v[k + 1])
+        self._force = force
         self._action_hist[k] = u
         self._k = k = k + 1
         self._force_hist[k] = force
-        self._force_measured = force + self._noise[k] if self.force_noise_std else force
-        e = (self._ref[k] - force) * self._inv[0]
+        self._force_measured = force + f["noise"][k] if self.force_noise_std else force
+        e = (f["reference"][k] - force) * self._inv_f[0]
         reward = -(e * e)
         if self.action_rate_weight:
             reward -= self.action_rate_weight * (a - self._prev_action) ** 2
@@ -420,41 +432,40 @@ class MRDamperForceTrackingEnv(PlantActionMap, gym.Env):
         return float(np.asarray(f).reshape(-1)[0])
 
     def _observation(self) -> np.ndarray:
-        k = self._k
+        # In floats, the vector env's operations in its order: scale, clip to ±OBS_BOUND, round to float32.
+        k, f, inv, b = self._k, self._f, self._inv_f, OBS_BOUND
         fm = self._force_measured
-        obs = np.array(
-            [
-                self._ref[k],
-                self._dref[k],
-                self._ddref[k],
-                fm,
-                self._ref[k] - fm,
-                self._x[k],
-                self._v[k],
-                self._prev_action,
-            ]
+        ref = f["reference"][k]
+        values = (
+            ref * inv[0],
+            f["reference_rate"][k] * inv[1],
+            f["reference_acc"][k] * inv[2],
+            fm * inv[3],
+            (ref - fm) * inv[4],
+            f["x"][k] * inv[5],
+            f["v"][k] * inv[6],
+            self._prev_action * inv[7],
         )
-        obs *= self._inv
-        np.clip(obs, -OBS_BOUND, OBS_BOUND, out=obs)
-        return obs.astype(np.float32)
+        return np.array([b if y > b else (-b if y < -b else y) for y in values], dtype=np.float32)
 
     def _info(self) -> dict[str, float]:
-        k = self._k
+        k, f = self._k, self._f
+        ref = f["reference"][k]
         return {
             "t": k * self.ts,
-            "reference": float(self._ref[k]),
-            "reference_raw": float(self._ref_raw[k]),
-            "reference_rate": float(self._dref[k]),
-            "reference_acc": float(self._ddref[k]),
-            "band_low": float(self._lo[k]),
-            "band_high": float(self._hi[k]),
+            "reference": ref,
+            "reference_raw": f["reference_raw"][k],
+            "reference_rate": f["reference_rate"][k],
+            "reference_acc": f["reference_acc"][k],
+            "band_low": f["band_low"][k],
+            "band_high": f["band_high"][k],
             "force": float(self._force),
             "force_measured": float(self._force_measured),
-            "error": float(self._ref[k] - self._force),
-            "delta": float(self._delta[k - 1] if k > 0 else self._delta[0]),
+            "error": ref - float(self._force),
+            "delta": f["delta"][k - 1] if k > 0 else f["delta"][0],
             "action_physical": float(self._action_physical),
-            "x": float(self._x[k]),
-            "v": float(self._v[k]),
+            "x": f["x"][k],
+            "v": f["v"][k],
             "infeasible_fraction": float(self.episode.infeasible[0]),
         }
 

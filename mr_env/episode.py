@@ -51,9 +51,13 @@ def _derivatives(y: np.ndarray, ts: float) -> tuple[np.ndarray, np.ndarray]:
     return dy, np.gradient(dy, ts, axis=-1)
 
 
-#: Bytes per sample and row of an episode (the SERIES arrays, the hidden current, the band's offline
-#: responses at 0 A / I_max / hidden current with their motion and δ copies): a bound for the check below.
-_BYTES_PER_SAMPLE_ROW = 8 * (len(SERIES) + 16)
+#: The plant's memory along the episode (gated Hammerstein plant, :meth:`HammersteinPlant.memory`): the
+#: coefficients of w = a0 + a1 c + a2 c² for each step, (n, T + 1) each (the last sample unused).
+MEMORY = ("a0", "a1", "a2")
+
+#: Bytes per sample and row of an episode (the SERIES and MEMORY arrays, the hidden current, the band's
+#: offline responses with their motion and δ copies): a bound for the check below.
+_BYTES_PER_SAMPLE_ROW = 8 * (len(SERIES) + len(MEMORY) + 16)
 
 
 def machine_memory() -> int | None:
@@ -145,10 +149,12 @@ class EpisodeSignals:
                 "('hammerstein' or 'rig'); this plant has none"
             )
         self.feasible = bool(feasible) and self.has_band and not self.reachable
+        #: the plant's memory is run ahead over the episode at reset: a step reads a0, a1, a2
+        self.has_memory = self.has_band and bool(getattr(plant, "has_memory", False))
         check_episode_memory(t.size, n)
         self.components = [self._per_row(c) for c in (reference, disturbance, excitation)]
         self._shared: dict[int, tuple[np.ndarray, ...]] = {}
-        for name in SERIES:
+        for name in SERIES + (MEMORY if self.has_memory else ()):
             # Stored time-major, exposed as (n, T + 1) views: a vector-env step reads one contiguous row
             # of n values per signal instead of n values a whole episode apart (cache misses).
             setattr(self, name, np.zeros((t.size, n)).T)
@@ -182,6 +188,9 @@ class EpisodeSignals:
     def draw(self, rows: np.ndarray, rngs: list[np.random.Generator]) -> None:
         """Draw new episodes for ``rows`` (int indices), row ``r`` from ``rngs[r]``."""
         rows = np.asarray(rows, dtype=int)
+        # every row (a full reset): a slice keeps the time-major layout, where fancy indexing would copy
+        # whole episodes across it
+        sel: Any = slice(None) if rows.size == self.n and np.array_equal(rows, np.arange(self.n)) else rows
         refs, dists, excs = self.components
         m = rows.size
         noise = np.zeros((m, self.t.size)) if self.force_noise_std else None
@@ -194,70 +203,90 @@ class EpisodeSignals:
             if noise is not None:
                 noise[j] = self.force_noise_std * rng.standard_normal(self.t.size)
         if noise is not None:
-            self.noise[rows] = noise
+            self.noise[sel] = noise
         if self.reachable:
             self.hidden_current[rows] = np.stack([refs[r].current(self.t[:-1], self.current_max) for r in rows])
         else:
             ref = self._rows_of(refs, rows, "reference")
-            self.reference_raw[rows], self.reference_rate[rows], self.reference_acc[rows] = ref[0], ref[1], ref[2]
-        self.delta[rows] = self._rows_of(dists, rows, "disturbance")[0]
-        self.x[rows], self.v[rows] = self._rows_of(excs, rows, "excitation")[:2]
-        warn_motion_range(self.plant, self.v[rows])
-        self.reference[rows] = self.reference_raw[rows]
-        self.band_low[rows], self.band_high[rows] = -np.inf, np.inf
+            self.reference_raw[sel], self.reference_rate[sel], self.reference_acc[sel] = ref[0], ref[1], ref[2]
+        self.delta[sel] = self._rows_of(dists, rows, "disturbance")[0]
+        motion = self._rows_of(excs, rows, "excitation")[:2]
+        self.x[sel], self.v[sel] = motion
+        warn_motion_range(self.plant, motion[1])
+        self.reference[sel] = self.reference_raw[sel]
+        self.band_low[sel], self.band_high[sel] = -np.inf, np.inf
         self.infeasible[rows] = 0.0
         if self.has_band:
             # one band for every row when nothing in it differs between rows (deterministic δ and motion)
             shared = not (
                 self.reachable or self.variation.is_random or any(getattr(c[0], "random", True) for c in (dists, excs))
             )
-            self._bound(rows, shared)
+            self._bound(rows, sel, shared)
 
     def _rows_of(self, comps: list[Any], rows: np.ndarray, what: str) -> list[np.ndarray]:
-        """The component outputs for ``rows``: (m, T + 1) arrays, or (T + 1,) for a shared deterministic one."""
+        """The component outputs for ``rows``: (m, T + 1) arrays (time-major views), or (T + 1,) for a shared
+        deterministic one."""
         if not getattr(comps[rows[0]], "random", True):
             return list(self._evaluate(comps[rows[0]], what))
         outs = [self._evaluate(comps[r], what) for r in rows]
-        return [np.stack([o[i] for o in outs]) for i in range(len(outs[0]))]
+        return [np.stack([o[i] for o in outs], axis=1).T for i in range(len(outs[0]))]
 
     @property
     def plant_scales(self) -> np.ndarray | None:
         """Scales to hand the plant at reset, or None for the nominal plant."""
         return None if self.variation.is_identity else self.scales
 
-    def _bound(self, rows: np.ndarray, shared: bool = False) -> None:
+    def _bound(self, rows: np.ndarray, sel: Any, shared: bool = False) -> None:
+        """The band (and the reachable reference) for ``rows`` (``sel`` indexes them: ``rows`` or a slice)."""
         all_rows, rows = rows, (rows[:1] if shared else rows)
-        m, T = rows.size, self.t.size - 1
-        levels = [0.0, self.current_max]
-        cols = [np.full((T, m), c) for c in levels]
+        currents: list[Any] = [0.0, self.current_max]
         if self.reachable:
-            cols.append(self.hidden_current[rows].T)
-        k = len(cols)
-        current = np.concatenate(cols, axis=1)
-        tile = lambda a: np.tile(a[rows].T, (1, k))  # noqa: E731 (time-major, one block per current)
-        scales = None if self.variation.is_identity else np.tile(self.scales[rows], (k, 1))
-        force = self.plant.response(current, tile(self.x), tile(self.v), tile(self.delta)[:T], scales).T
-        f0, f1 = force[:m], force[m : 2 * m]
+            currents.append(self.hidden_current[rows].T)
+        force = self._responses(rows[:1] if shared else sel, rows.size, sel, currents)
+        f0, f1 = force[0], force[1]
         lo, hi = np.minimum(f0, f1), np.maximum(f0, f1)
         edges = [(lo, *_derivatives(lo, self.ts)), (hi, *_derivatives(hi, self.ts))] if self.feasible else []
         if shared:  # same band for every row; the references may still differ
             rows = all_rows
             lo, hi = (np.broadcast_to(a, (rows.size, a.shape[1])) for a in (lo, hi))
             edges = [tuple(np.broadcast_to(a, (rows.size, a.shape[1])) for a in e) for e in edges]
-        self.band_low[rows], self.band_high[rows] = lo, hi
+        self.band_low[sel], self.band_high[sel] = lo, hi
         if self.reachable:
-            ref = force[2 * m :]
-            self.reference_raw[rows] = ref
-            self.reference[rows] = ref
-            self.reference_rate[rows], self.reference_acc[rows] = _derivatives(ref, self.ts)
-        raw = self.reference_raw[rows]
+            ref = force[2]
+            self.reference_raw[sel] = ref
+            self.reference[sel] = ref
+            self.reference_rate[sel], self.reference_acc[sel] = _derivatives(ref, self.ts)
+        raw = self.reference_raw[sel]
         outside_lo, outside_hi = raw < lo, raw > hi
-        self.infeasible[rows] = np.mean(outside_lo | outside_hi, axis=1)
+        self.infeasible[all_rows] = np.mean(outside_lo | outside_hi, axis=1)
         if not self.feasible:
             return
-        self.reference[rows] = np.clip(raw, lo, hi)
-        dref, ddref = self.reference_rate[rows], self.reference_acc[rows]
+        self.reference[sel] = np.clip(raw, lo, hi)
+        dref, ddref = self.reference_rate[sel], self.reference_acc[sel]  # views for a slice, else copies
         for mask, (_, d1, d2) in zip((outside_lo, outside_hi), edges, strict=True):
-            if mask.any():
-                dref[mask], ddref[mask] = d1[mask], d2[mask]
-        self.reference_rate[rows], self.reference_acc[rows] = dref, ddref
+            np.copyto(dref, d1, where=mask)
+            np.copyto(ddref, d2, where=mask)
+        if not isinstance(sel, slice):
+            self.reference_rate[sel], self.reference_acc[sel] = dref, ddref
+
+    def _responses(self, idx: Any, m: int, sel: Any, currents: list[Any]) -> list[np.ndarray]:
+        """The plant's forces (m, T + 1) from rest for the ``m`` rows ``idx`` under each of ``currents`` (a
+        constant in A, or (T, m)), with the rows' motion, δ and variation. With a memory plant the memory is
+        run once and kept for the steps of the rows ``sel`` (a shared band: ``m`` is 1, broadcast to them);
+        otherwise one offline response over all currents' columns."""
+        T = self.t.size - 1
+        x, v, delta = self.x[idx].T, self.v[idx].T, self.delta[idx].T[:T]
+        scales = None if self.variation.is_identity else self.scales[idx]
+        if self.has_memory:
+            # rows that share a deterministic motion share the memory: one column, broadcast
+            shared_motion = not getattr(self.components[2][0], "random", True)
+            coef = self.plant.memory(x[1:, :1], v[1:, :1]) if shared_motion else self.plant.memory(x[1:], v[1:])
+            for j, name in enumerate(MEMORY):
+                getattr(self, name)[sel, :T] = coef[:, :, j].T
+            return [self.plant.response_from_memory(coef, c, delta, scales).T for c in currents]
+        k = len(currents)
+        current = np.concatenate([np.full((T, m), c) if np.ndim(c) == 0 else c for c in currents], axis=1)
+        tile = lambda a: np.tile(a, (1, k))  # noqa: E731 (time-major, one block per current)
+        scales = None if scales is None else np.tile(scales, (k, 1))
+        force = self.plant.response(current, tile(x), tile(v), tile(delta), scales).T
+        return [force[j * m : (j + 1) * m] for j in range(k)]

@@ -130,7 +130,10 @@ class MRDamperForceTrackingVectorEnv(PlantActionMap, VectorEnv):
         ep = self.episode
         k = np.minimum(self._k, self.n_steps - 1)  # an autoresetting row (k = n_steps) must not index past the grid
         i0, i1 = self._index(k), self._index(k + 1)
-        force = self.plant.step(u, ep.delta[i0], ep.x[i0], ep.v[i0], ep.x[i1], ep.v[i1])
+        if ep.has_memory:  # the plant's memory was run ahead at reset: the step reads its coefficients
+            force = self.plant.step_memory(u, ep.delta[i0], ep.a0[i0], ep.a1[i0], ep.a2[i0])
+        else:
+            force = self.plant.step(u, ep.delta[i0], ep.x[i0], ep.v[i0], ep.x[i1], ep.v[i1])
         self._force[:] = force
         self._k, self._at = k + 1, i1
         reward = self._reward(a)

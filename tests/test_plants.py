@@ -390,9 +390,12 @@ def test_cache_evicts_first_in_first_out():
     assert compute.columns == 5
 
 
-@pytest.mark.parametrize(("plant_cls", "method"), [(HammersteinPlant, "_network"), (RigPlant, "_simulate")])
-def test_plant_response_uses_the_cache(plant_cls, method, monkeypatch):
-    plant = plant_cls(TS)
+@pytest.mark.parametrize(
+    ("make", "method"),
+    [(lambda: HammersteinPlant(TS, model="forward-elman"), "_network"), (lambda: RigPlant(TS), "_simulate")],
+)
+def test_plant_response_uses_the_cache(make, method, monkeypatch):
+    plant = make()
     compute = getattr(plant, method)
     counter = CountingCompute()
 
@@ -410,6 +413,53 @@ def test_plant_response_uses_the_cache(plant_cls, method, monkeypatch):
     plant.response(*columns(random_current(300), x, v, zero))
     plant.response(*columns(random_current(300), x, v, zero))
     assert counter.columns > seen + 1
+
+
+def test_gated_plant_runs_the_memory_once_per_motion(monkeypatch):
+    """The gated model's memory does not depend on the current: any current on a motion seen before reuses
+    it; a new motion runs it again. The response through the memory is the stepped plant's."""
+    plant = HammersteinPlant(TS)
+    assert plant.has_memory and not HammersteinPlant(TS, model="forward-elman").has_memory
+    compute = plant.model.memory
+    counter = CountingCompute()
+
+    def counting(x, v):
+        counter.columns += x.shape[1]
+        return compute(x, v)
+
+    monkeypatch.setattr(plant.model, "memory", counting)
+    x, v = paper_motion(steps=300)
+    zero = np.zeros(300)
+    for current in (np.full(300, 1.0), random_current(300), random_current(300, seed=2)):
+        force = plant.response(*columns(current, x, v, zero))
+        stepped = step_through(plant, current, zero, x, v, scalar=False)
+        np.testing.assert_allclose(force[:, 0], stepped, rtol=1e-9, atol=1e-6)
+    assert counter.columns == 1
+    x2, v2 = paper_motion(v_max=0.262, steps=300)
+    plant.response(*columns(zero, x2, v2, zero))
+    assert counter.columns == 2
+
+
+def test_gated_plant_memory_step_is_bitwise_the_motion_step():
+    """step_memory / step_memory_scalar on the precomputed memory give exactly the forces of step /
+    step_scalar on the motion (with plant variation too), so the env may use either."""
+    x, v = paper_motion(steps=400)
+    current, delta = random_current(400), 50.0 * np.sin(np.arange(400) * 0.01)
+    scales = np.array([[0.8, 1.2]])
+    for varied in (None, scales):
+        ref = step_through(HammersteinPlant(TS), current, delta, x, v, scalar=False, scales=varied)
+        for scalar in (False, True):
+            plant = HammersteinPlant(TS)
+            coef = plant.memory(x[1:, None], v[1:, None])[:, 0]
+            plant.reset(np.array([0]), varied)
+            out = [float(plant.force[0])]
+            for k in range(400):
+                if scalar:
+                    out.append(plant.step_memory_scalar(float(current[k]), float(delta[k]), *coef[k].tolist()))
+                else:
+                    f = plant.step_memory(current[k : k + 1], delta[k : k + 1], *(coef[k, j : j + 1] for j in range(3)))
+                    out.append(float(f[0]))
+            np.testing.assert_array_equal(np.array(out), ref)
 
 
 # ---- PlantVariation / make_variation ----------------------------------------------------------------------------

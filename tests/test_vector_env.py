@@ -82,12 +82,29 @@ def test_make_vec_gives_the_native_env_with_batched_float32_spaces():
 
 @pytest.mark.parametrize(
     "kw",
-    [{}, RANDOM, dict(reference="reachable"), dict(plant="linear"), dict(plant="rig")],
-    ids=["default", "random", "reachable", "linear", "rig"],
+    [
+        {},
+        RANDOM,
+        dict(reference="reachable"),
+        dict(reference="reachable", excitation="road", plant_variation="random", force_noise_std=5.0),
+        dict(plant_kwargs={"model": "forward-elman"}),
+        dict(plant="linear"),
+        dict(plant="rig"),
+    ],
+    ids=["default", "random", "reachable", "reachable-road-varied", "elman", "linear", "rig"],
 )
 def test_rows_are_single_envs_seeded_s_plus_i_across_autoreset(kw):
     truncations = lockstep(kw)
     assert truncations == [[N_STEPS - 1, 2 * N_STEPS]] * 4  # the autoreset step itself is not counted
+
+
+def test_gated_plant_steps_on_the_memory_run_ahead_at_reset():
+    """The default plant's memory is run over the episode at reset (the step reads its coefficients); the
+    Elman model and the rig step on the motion. Either way the force is the plant's: the memory path gives
+    bitwise the motion path's forces (tests/test_plants.py), so here only which path runs."""
+    assert make_vec(2).episode.has_memory
+    assert not make_vec(2, plant_kwargs={"model": "forward-elman"}).episode.has_memory
+    assert not make_vec(2, plant="rig").episode.has_memory
 
 
 def test_reset_mask_resets_only_masked_rows_and_generators_continue():

@@ -287,6 +287,19 @@ class GatedModel(_Sequences):
         out[..., 2 * H + 1] = v2 / self.scales["v"]
         return out
 
+    def memory(self, x: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """The output's basis coefficients (T, n, 3) (N) along motion sequences ``x``, ``v`` (T, n) (m, m/s),
+        from rest: row k is what :class:`GatedStepper` computes on (x_{k+1}, ẋ_{k+1}) = (x[k], v[k]), bitwise
+        (the same stepper runs the sweep). With them a step needs only the coil lag and the quadratic in c."""
+        x, v = np.asarray(x, float), np.asarray(v, float)
+        if x.ndim != 2 or x.shape != v.shape:
+            raise ValueError(f"x and v must be (T, n) arrays of the same shape, got {x.shape} and {v.shape}")
+        st = self.stepper(max(x.shape[1], 1))
+        out = np.empty((*x.shape, N_BASIS))
+        for k in range(x.shape[0]):
+            out[k] = st.step_memory(x[k], v[k])
+        return out
+
     def effective_current(self, current: np.ndarray, u0: float | np.ndarray | None = None) -> np.ndarray:
         """u_k (A) for currents i_k held over each sample: u_{k+1} = ρ u_k + (1 - ρ) i_k, (T,) or (T, n).
 
@@ -406,12 +419,14 @@ class GatedStepper(_Stepping):
     def step(self) -> np.ndarray:
         """Advance every copy one sample on :attr:`inputs`; returns w (n,) in N (an internal buffer)."""
         inp = self.inputs
-        i, x, v = inp[:, 0], inp[:, 1], inp[:, 2]
+        coef = self.step_memory(inp[:, 1], inp[:, 2])
+        return self.output(inp[:, 0], coef[:, 0], coef[:, 1], coef[:, 2])
+
+    def step_memory(self, x: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """Advance the hysteresis units one sample on the motion ``x``, ``v`` (n,) at its end (m, m/s); returns
+        the coefficients (n, 3) of w = a0 + a1 c + a2 c² (N, an internal buffer). The current plays no part:
+        a whole episode's memory can be run ahead of the controller (:meth:`GatedModel.memory`)."""
         self._v[:, 0] = v
-        # coil lag: u_{k+1} = ρ u_k + (1 - ρ) i_k
-        self._u -= i
-        self._u *= self._rho
-        self._u += i
         self._zold[...] = self._z
         hysteresis_step(self._zold, self._v, self._kappa, self._beta, self._ts, out=self._z, work=self._work)
         coef, tmp = self._coef, self._tmp
@@ -421,14 +436,31 @@ class GatedStepper(_Stepping):
         coef += tmp
         np.multiply(v[:, None], self._Pv, out=tmp)
         coef += tmp
+        return coef
+
+    def output(self, i: np.ndarray, a0: np.ndarray, a1: np.ndarray, a2: np.ndarray) -> np.ndarray:
+        """Advance the coil lag one sample on the currents ``i`` (n,) (A) and return w (n,) (N, an internal
+        buffer) for the memory's coefficients ``a0, a1, a2`` (n,) each (:meth:`output_one`: one row in floats)."""
+        # coil lag: u_{k+1} = ρ u_k + (1 - ρ) i_k
+        self._u -= i
+        self._u *= self._rho
+        self._u += i
         np.multiply(self._u, self._inv_is, out=self._c)
         # w = a0 + c (a1 + c a2)
         y, c = self._y, self._c
-        np.multiply(coef[:, 2], c, out=y)
-        y += coef[:, 1]
+        np.multiply(a2, c, out=y)
+        y += a1
         y *= c
-        y += coef[:, 0]
+        y += a0
         return y
+
+    def output_one(self, i: float, a0: float, a1: float, a2: float) -> float:
+        """:meth:`output` for row 0 in plain floats (the single env's step): the same operations in the same
+        order, so bitwise the same number."""
+        u = (float(self._u[0]) - i) * self._rho + i
+        self._u[0] = u
+        c = u * self._inv_is
+        return (a2 * c + a1) * c + a0
 
     @property
     def w_zero(self) -> np.ndarray:

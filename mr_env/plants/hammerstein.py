@@ -112,6 +112,10 @@ class HammersteinPlant(CurrentPlant):
             linear = LinearBlockParams(**forward.linear_block) if forward.linear_block else LinearBlockParams()
         self.linear_params = linear
         self._cache = ResponseCache()
+        #: the gated model's memory does not depend on the current: the env runs it over the whole episode at
+        #: reset (:meth:`memory`) and each step needs only the coil lag and a quadratic (:meth:`step_memory`)
+        self.has_memory = isinstance(forward, GatedModel)
+        self._memory_cache = ResponseCache()
         self.configure(1)
 
     def configure(self, n: int) -> None:
@@ -173,6 +177,56 @@ class HammersteinPlant(CurrentPlant):
             w = float(self._vs[0]) * w0 + float(self._ys[0]) * (w - w0)
         return self.block.step_scalar(w, delta)
 
+    def step_memory(self, action, delta, a0, a1, a2) -> np.ndarray:
+        """:meth:`step` with the memory's coefficients ``a0, a1, a2`` (n,) (N) for this sample given (from
+        :meth:`memory` on the motion at its end) instead of the motion: bitwise the same force (N)."""
+        w = self._rnn.output(action, a0, a1, a2)
+        if self._varied:
+            w = self._vs * a0 + self._ys * (w - a0)
+        return self.block.step(w, delta)
+
+    def step_memory_scalar(self, action: float, delta: float, a0: float, a1: float, a2: float) -> float:
+        """:meth:`step_memory` for a batch of one, in floats: bitwise the same force (N)."""
+        w = self._rnn.output_one(action, a0, a1, a2)
+        if self._varied:
+            w = float(self._vs[0]) * a0 + float(self._ys[0]) * (w - a0)
+        return self.block.step_scalar(w, delta)
+
+    def memory(self, x1: np.ndarray, v1: np.ndarray) -> np.ndarray:
+        """The gated model's coefficients (T, m, 3) (N) along the motion x_{k+1}, ẋ_{k+1} (T, m) (m, m/s), from
+        rest (:meth:`GatedModel.memory`); columns of a motion seen before come from a small cache."""
+        if not self.has_memory:
+            raise ValueError(
+                f"memory() needs the gated forward model; {self.model_name} is {type(self.model).__name__}"
+            )
+        x1, v1 = np.asarray(x1, dtype=float), np.asarray(v1, dtype=float)
+        zero = np.zeros(x1.shape)  # the cache keys on a constant current: the memory has none
+        return self._memory_cache.columns(zero, x1, v1, lambda _c, x, v: self.model.memory(x, v))
+
+    def response_from_memory(
+        self, coef: np.ndarray, current: np.ndarray | float, delta: np.ndarray, scales: np.ndarray | None = None
+    ) -> np.ndarray:
+        """Force (T + 1, m) (N) from rest for the memory ``coef`` (T, m, 3) (:meth:`memory`), the currents
+        ``current`` (T, m) A (or one constant, A) and δ (T, m) N; ``scales`` (m, 2) as in :meth:`response`.
+        A memory of one column (T, 1, 3) serves m columns of δ and scales (the rows share the motion)."""
+        T = coef.shape[0]
+        model = self.model
+        rho = model.rho
+        if np.ndim(current) == 0:  # a held constant current from rest: u after step k is i (1 - ρ^(k+1))
+            u = (float(current) * -np.expm1(np.arange(1, T + 1) * math.log(rho)))[:, None]
+        else:
+            from scipy.signal import lfilter
+
+            u = lfilter([1.0 - rho], [1.0, -rho], np.asarray(current, dtype=float), axis=0)
+        w = model.gated_output(coef, u)
+        if scales is not None:
+            scales = np.asarray(scales, dtype=float).reshape(-1, 2)
+            w = scales[:, 1] * coef[..., 0] + scales[:, 0] * (w - coef[..., 0])
+        forced = LinearBlock(self.ts, self.linear_params).simulate(w + delta)  # (T, m), or wider by broadcasting
+        force = np.zeros((T + 1, forced.shape[1]))
+        force[1:] = forced
+        return force
+
     def _network(self, current: np.ndarray, x1: np.ndarray, v1: np.ndarray) -> np.ndarray:
         inputs = np.stack([current, x1, v1], axis=-1)
         return self.model.stepper(current.shape[1]).simulate(inputs)
@@ -183,6 +237,8 @@ class HammersteinPlant(CurrentPlant):
         """Force (T + 1, m) from rest for currents (T, m), motion (T + 1, m) and δ (T, m); see :class:`Plant`."""
         current = np.asarray(current, dtype=float)
         x1, v1 = np.asarray(x, dtype=float)[1:], np.asarray(v, dtype=float)[1:]
+        if self.has_memory:
+            return self.response_from_memory(self.memory(x1, v1), current, np.asarray(delta, float), scales)
         w = self._cache.columns(current, x1, v1, self._network)
         if scales is not None:
             scales = np.asarray(scales, dtype=float).reshape(-1, 2)

@@ -284,7 +284,7 @@ class RoadExcitation(Excitation):
         if peak > self.peak_displacement:
             scale *= self.peak_displacement / peak * (1.0 - 1e-12)
         self._set_amplitudes(scale * self.amplitudes)
-        x, v = self.evaluate(grid)
+        x, v = scale * x, scale * v  # the scaled realisation on the grid, to rounding (no second evaluation)
         self._peak = self._horizon_peak(grid, x)
         self._max_velocity = float(np.max(np.abs(v)))
         self._rms_velocity = math.sqrt(float(np.mean(v * v)))
