@@ -47,7 +47,7 @@ def draw_config(plant: str, rng: np.random.Generator) -> dict:
         kw["reference"] = str(rng.choice(["sine", "step", "composite", "triangle", "random_multisine", "random_steps"]))
         return kw
     kw["reference"] = str(rng.choice(["sine", "random_multisine", "random_steps", "reachable"]))
-    kw["excitation"] = str(rng.choice(["sine", "road"]))
+    kw["excitation"] = str(rng.choice(["sine", "road", "mixed"]))
     kw["plant_variation"] = str(rng.choice(["none", "temperature", "degradation", "random"]))
     kw["current_max"] = float(rng.uniform(0.2, 2.0))
     return kw

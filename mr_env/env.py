@@ -291,7 +291,8 @@ class MRDamperForceTrackingEnv(PlantActionMap, gym.Env):
     * ``disturbance``: ``"none" | "paper" | "random_multisine" | "random_steps"``, an instance, a function
       of t, or None; ``disturbance_kwargs``.
     * ``excitation``: ``"sine"`` (the paper's tests: ``v_max`` 0.052 / 0.131 / 0.262 / 0.524 m/s,
-      default 0.131) ``| "road" | "none"``, an instance or a function ``t -> (x, ẋ)``; ``excitation_kwargs``.
+      default 0.131) ``| "road" | "mixed"`` (one of the paper's sines or the road, drawn per episode) ``| "none"``,
+      an instance or a function ``t -> (x, ẋ)``; ``excitation_kwargs``.
       Default None: ``"sine"``, or ``"none"`` for ``plant="linear"``.
       A displacement beyond the ±37 mm stroke raises ``ValueError``.
     * ``plant_variation``: ``"none" | "temperature" | "degradation" | "random"``, a

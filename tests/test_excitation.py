@@ -8,6 +8,7 @@ import pytest
 from mr_env.signals import (
     EXCITATIONS,
     CallableExcitation,
+    MixedExcitation,
     RoadExcitation,
     check_motion,
     make_excitation,
@@ -296,3 +297,51 @@ def test_sine_factory_paper_presets_and_custom():
         sine_excitation(-0.1)
     with pytest.raises(ValueError, match="exceeds the damper's ±37 mm stroke"):
         sine_excitation(0.2, amplitude=0.05)
+
+
+# ---- MixedExcitation ---------------------------------------------------------------------------------------------
+def test_mixed_excitation_draws_each_member_and_is_that_member_until_the_next_reset():
+    mixed = make_excitation("mixed")
+    assert isinstance(mixed, MixedExcitation) and mixed.random and len(mixed.members) == 5
+    t = np.linspace(0.0, 0.5, 501)
+    rng = np.random.default_rng(0)
+    counts = np.zeros(5, dtype=int)
+    for _ in range(300):
+        mixed.reset(rng)
+        counts[mixed._index] += 1
+        x, v = mixed.evaluate(t)
+        xa, va = mixed.active.evaluate(t)
+        np.testing.assert_array_equal(x, xa)
+        np.testing.assert_array_equal(v, va)
+        assert mixed(0.1) == mixed.active(0.1)
+        assert mixed.max_velocity == mixed.active.max_velocity
+    assert counts.min() > 30  # equal weights: 60 each expected
+    velocities = sorted(m.max_velocity for m in mixed.members if isinstance(m, SineExcitation))
+    np.testing.assert_allclose(velocities, [0.0524, 0.131, 0.262, 0.524], rtol=5e-3)
+
+
+def test_mixed_excitation_is_reproducible_and_takes_weights_and_pairs():
+    a, b = MixedExcitation(), MixedExcitation()
+    for seed in range(5):
+        a.reset(seed)
+        b.reset(seed)
+        np.testing.assert_array_equal(a.evaluate(np.arange(100) * 1e-3)[1], b.evaluate(np.arange(100) * 1e-3)[1])
+    only_road = MixedExcitation([("sine", {"v_max": 0.262}), "road"], weights=[0.0, 1.0])
+    for seed in range(5):
+        only_road.reset(seed)
+        assert isinstance(only_road.active, RoadExcitation)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"members": []}, "at least one"),
+        ({"weights": [1.0, 1.0]}, "weights must be 5"),
+        ({"weights": [1.0, -1.0, 1.0, 1.0, 1.0]}, "weights must be"),
+        ({"weights": [0.0] * 5}, "positive sum"),
+        ({"members": ["bogus"]}, "bogus"),
+    ],
+)
+def test_mixed_excitation_rejects_bad_arguments(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        MixedExcitation(**kwargs)

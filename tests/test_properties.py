@@ -34,7 +34,7 @@ def configs(draw):
     kw = {
         "plant": plant,
         "reference": draw(st.sampled_from(["sine", "step", "random_multisine", "random_steps", "reachable"])),
-        "excitation": draw(st.sampled_from(["sine", "road", "none"])),
+        "excitation": draw(st.sampled_from(["sine", "road", "mixed", "none"])),
         "disturbance": draw(st.sampled_from(["none", "paper", "random_steps"])),
         "plant_variation": draw(st.sampled_from(["none", "random", "temperature"])),
         "ts": draw(st.sampled_from([1e-4, 2e-4, 1e-3])),

@@ -87,11 +87,12 @@ def test_make_vec_gives_the_native_env_with_batched_float32_spaces():
         RANDOM,
         dict(reference="reachable"),
         dict(reference="reachable", excitation="road", plant_variation="random", force_noise_std=5.0),
+        dict(reference="random_multisine", excitation="mixed"),
         dict(plant_kwargs={"model": "forward-elman"}),
         dict(plant="linear"),
         dict(plant="rig"),
     ],
-    ids=["default", "random", "reachable", "reachable-road-varied", "elman", "linear", "rig"],
+    ids=["default", "random", "reachable", "reachable-road-varied", "mixed-motion", "elman", "linear", "rig"],
 )
 def test_rows_are_single_envs_seeded_s_plus_i_across_autoreset(kw):
     truncations = lockstep(kw)

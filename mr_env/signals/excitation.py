@@ -16,7 +16,8 @@ Velocities are analytic (never differentiated numerically): the rig's Bouc–Wen
 The damper's usable stroke is ±37 mm (RD-8041-1, 74 mm); excitations check their amplitude against it,
 and :func:`check_motion` checks an evaluated (e.g. user-supplied) motion against it.
 
-:data:`EXCITATIONS` names the built-ins (``"none"``, ``"sine"``, ``"road"``) for :func:`make_excitation`,
+:data:`EXCITATIONS` names the built-ins (``"none"``, ``"sine"``, ``"road"``, ``"mixed"``: one of several drawn
+per episode) for :func:`make_excitation`,
 which also accepts an instance or a plain function ``f(t) -> (x, v)``.
 """
 
@@ -421,6 +422,72 @@ def sine_excitation(
 ExcitationSpec = str | Excitation | SignalLike | Callable[[Any], Any] | None
 
 
+class MixedExcitation(Excitation):
+    """Each realisation is one of several excitations, drawn at ``reset``: domain randomisation of the motion,
+    e.g. training on the paper's sine tests and on the road at once.
+
+    Args:
+        members: excitations, each a name of :data:`EXCITATIONS` (with its defaults), a ``(name, kwargs)``
+            pair or an instance; default the paper's four sine tests (0.052 / 0.131 / 0.262 / 0.524 m/s) and
+            ``"road"``.
+        weights: the probability of each member (normalised; default equal).
+
+    ``reset(rng)`` draws the member from ``rng``, then resets it from the same ``rng``; between resets the
+    excitation is the drawn member (:attr:`active`).
+    """
+
+    random = True
+
+    def __init__(self, members: Sequence[Any] | None = None, weights: Sequence[float] | None = None) -> None:
+        if members is None:
+            members = [("sine", {"v_max": v}) for v in PAPER_MAX_VELOCITIES] + ["road"]
+        built = []
+        for m in members:
+            if isinstance(m, tuple) and len(m) == 2 and isinstance(m[0], str) and isinstance(m[1], dict):
+                built.append(make_excitation(m[0], **m[1]))
+            else:
+                built.append(make_excitation(m))
+        if not built:
+            raise ValueError("MixedExcitation: members must name at least one excitation")
+        self.members = built
+        if weights is None:
+            weights = [1.0] * len(built)
+        w = np.asarray(weights, dtype=float)
+        if w.shape != (len(built),) or not np.all(np.isfinite(w)) or np.any(w < 0) or w.sum() <= 0:
+            raise ValueError(
+                f"MixedExcitation: weights must be {len(built)} finite numbers >= 0 with a positive sum, "
+                f"got {weights!r}"
+            )
+        self.weights = w / w.sum()
+        self._index = 0
+
+    @property
+    def active(self) -> Any:
+        """The member drawn at the last ``reset``."""
+        return self.members[self._index]
+
+    def reset(self, rng: np.random.Generator | int | None = None) -> None:
+        rng = np.random.default_rng(rng)
+        self._index = int(rng.choice(len(self.members), p=self.weights))
+        reset = getattr(self.active, "reset", None)
+        if reset is not None:
+            reset(rng)
+
+    def __call__(self, t: float) -> tuple[float, float]:
+        return self.active(t)
+
+    def evaluate(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return self.active.evaluate(t)
+
+    @property
+    def max_velocity(self) -> float:
+        """Largest |ẋ| (m/s) of the active member."""
+        return float(self.active.max_velocity)
+
+    def __repr__(self) -> str:
+        return f"MixedExcitation({self.members!r}, weights={self.weights.tolist()!r})"
+
+
 class ExcitationRegistry(SignalRegistry):
     """:class:`~mr_env.signals.references.SignalRegistry` for excitations: ``None`` means ``"none"`` and a
     plain function ``f(t) -> (x, v)`` is wrapped as :class:`CallableExcitation`."""
@@ -435,7 +502,9 @@ class ExcitationRegistry(SignalRegistry):
 
 
 #: Built-in excitations. Names are accepted by :func:`make_excitation`.
-EXCITATIONS = ExcitationRegistry("excitation", {"none": NoExcitation, "sine": sine_excitation, "road": RoadExcitation})
+EXCITATIONS = ExcitationRegistry(
+    "excitation", {"none": NoExcitation, "sine": sine_excitation, "road": RoadExcitation, "mixed": MixedExcitation}
+)
 
 
 def make_excitation(spec: ExcitationSpec, **kwargs: Any) -> Excitation | SignalLike:
