@@ -15,7 +15,7 @@ import numpy as np
 from stable_baselines3.common.vec_env import VecEnvWrapper
 
 import mr_env
-from agents.residual import DEFAULT_RESIDUAL_SCALE, ActionComposer, make_base
+from agents.residual import DEFAULT_RESIDUAL_SCALE, ActionComposer, ObservationHistory, make_base
 from mr_env.env import OBS_BOUND
 from mr_env.sb3 import Sb3VecEnv
 
@@ -43,10 +43,16 @@ class AgentVecEnv(VecEnvWrapper):
         base: the residual base policy (``predict`` on raw observations) or None.
         action_repeat: env steps per agent action (``n_steps`` must be a multiple of it).
         residual_scale: the bound of the residual correction.
+        history: observations the agent sees at once, its last ``history`` (:class:`ObservationHistory`).
     """
 
     def __init__(
-        self, venv: Sb3VecEnv, base: Any | None = None, action_repeat: int = 1, residual_scale: float = 0.3
+        self,
+        venv: Sb3VecEnv,
+        base: Any | None = None,
+        action_repeat: int = 1,
+        residual_scale: float = 0.3,
+        history: int = 1,
     ) -> None:
         if int(action_repeat) != action_repeat or action_repeat < 1:
             raise ValueError(f"action_repeat must be a positive integer, got {action_repeat!r}")
@@ -58,9 +64,9 @@ class AgentVecEnv(VecEnvWrapper):
             )
         self.composer = ActionComposer(venv.num_envs, base, residual_scale)
         self.action_repeat = int(action_repeat)
-        space = venv.observation_space
-        if self.composer.extra_obs:
-            space = gym.spaces.Box(-OBS_BOUND, OBS_BOUND, shape=(space.shape[0] + 1,), dtype=np.float32)
+        dim = venv.observation_space.shape[0] + self.composer.extra_obs
+        self.history = ObservationHistory(venv.num_envs, dim, history)
+        space = gym.spaces.Box(-OBS_BOUND, OBS_BOUND, shape=(dim * self.history.length,), dtype=np.float32)
         super().__init__(venv, observation_space=space)
         self._obs: np.ndarray | None = None
         self._actions: np.ndarray | None = None
@@ -69,7 +75,7 @@ class AgentVecEnv(VecEnvWrapper):
         obs = self.venv.reset()
         self.composer.episode_start(np.ones(self.num_envs, dtype=bool))
         self._obs = obs
-        return self.composer.observe(obs)
+        return self.history.push(self.composer.observe(obs), starts=np.ones(self.num_envs, dtype=bool)).copy()
 
     def step_async(self, actions: np.ndarray) -> None:
         self._actions = np.asarray(actions)
@@ -88,11 +94,12 @@ class AgentVecEnv(VecEnvWrapper):
             if dones.any():  # n_steps % action_repeat == 0: episodes end on the last sub-step
                 self.composer.episode_start(dones)
         self._actions = None
-        if dones.any() and self.composer.extra_obs:
-            for i in np.flatnonzero(dones):  # the terminal observation as the agent saw it
-                last = self.composer.base_action[i]  # the base action of the last step stands in for the next one
-                infos[i]["terminal_observation"] = np.append(infos[i]["terminal_observation"], last).astype(np.float32)
-        return self.composer.observe(obs), total, dones, infos
+        for i in np.flatnonzero(dones):  # the terminal observation as the agent would have seen it
+            terminal = np.asarray(infos[i]["terminal_observation"], dtype=np.float32)
+            if self.composer.extra_obs:  # the base action of the last step stands in for the next one
+                terminal = np.append(terminal, self.composer.base_action[i]).astype(np.float32)
+            infos[i]["terminal_observation"] = self.history.terminal(i, terminal)
+        return self.history.push(self.composer.observe(obs), starts=dones).copy(), total, dones, infos
 
 
 def make_training_env(
@@ -101,12 +108,13 @@ def make_training_env(
     residual: str = "none",
     action_repeat: int = 1,
     residual_scale: float = DEFAULT_RESIDUAL_SCALE,
+    history: int = 1,
     **env_kwargs: Any,
 ) -> AgentVecEnv:
     """The agent's training env: ``n_envs`` rows of ``training_env_kwargs(**env_kwargs)``, row ``i`` seeded
-    ``seed + i``, with the residual base ``residual`` and ``action_repeat``."""
+    ``seed + i``, with the residual base ``residual``, ``action_repeat`` and the observation ``history``."""
     native = gym.make_vec(mr_env.ENV_ID, num_envs=n_envs, **training_env_kwargs(**env_kwargs))
     base = make_base(residual, native)
     sb3 = Sb3VecEnv(native)
     sb3.seed(seed)
-    return AgentVecEnv(sb3, base, action_repeat, residual_scale)
+    return AgentVecEnv(sb3, base, action_repeat, residual_scale, history)

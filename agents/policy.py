@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from agents.residual import ActionComposer, make_base
+from agents.residual import ActionComposer, ObservationHistory, make_base
 
 #: the files of a trained agent's folder
 MODEL_FILE, STATS_FILE, META_FILE = "agent.zip", "vecnormalize.pkl", "agent.json"
@@ -50,6 +50,7 @@ class AgentPolicy:
             VecNormalize's.
         base: the residual base policy or None; residual_scale: the correction's bound.
         action_repeat: env steps per agent action.
+        history: observations the agent sees at once (its last ``history``, at its decision steps).
     """
 
     def __init__(
@@ -62,9 +63,12 @@ class AgentPolicy:
         residual_scale: float = 0.3,
         action_repeat: int = 1,
         metadata: dict[str, Any] | None = None,
+        history: int = 1,
     ) -> None:
         self.model, self.obs_rms, self.clip_obs, self.epsilon = model, obs_rms, float(clip_obs), float(epsilon)
         self.base, self.residual_scale, self.action_repeat = base, float(residual_scale), int(action_repeat)
+        self.history = int(history)
+        self._history: ObservationHistory | None = None
         self.metadata = dict(metadata or {})
         self._composer: ActionComposer | None = None
         self._count = np.zeros(0, dtype=int)
@@ -92,6 +96,7 @@ class AgentPolicy:
         start = np.ones(n, dtype=bool) if episode_start is None else np.asarray(episode_start, bool).reshape(n)
         if self._composer is None or self._composer.n != n:
             self._composer = ActionComposer(n, self.base, self.residual_scale)
+            self._history = ObservationHistory(n, obs.shape[1] + self._composer.extra_obs, self.history)
             self._count, self._held = np.zeros(n, dtype=int), np.zeros((n, 1), dtype=np.float32)
             start = np.ones(n, dtype=bool)
         composer = self._composer
@@ -100,7 +105,8 @@ class AgentPolicy:
         seen = composer.observe(obs)
         act = self._count % self.action_repeat == 0  # rows whose agent acts at this env step
         if act.any():
-            a, _ = self.model.predict(self.normalize(seen), deterministic=deterministic)
+            stacked = self._history.push(seen, rows=act, starts=start)
+            a, _ = self.model.predict(self.normalize(stacked), deterministic=deterministic)
             self._held[act] = np.asarray(a, dtype=np.float32).reshape(n, 1)[act]
         self._count += 1
         action = composer.compose(self._held)
@@ -148,8 +154,9 @@ class AgentPolicy:
                 raise ValueError(f"cannot read the observation statistics {folder / STATS_FILE} ({exc})") from None
         base = make_base(meta.get("residual", "none"), env)
         return cls(
-            model, obs_rms, clip_obs, eps, base, meta.get("residual_scale", 0.3), meta.get("action_repeat", 1), meta
-        )
+            model, obs_rms, clip_obs, eps, base, meta.get("residual_scale", 0.3), meta.get("action_repeat", 1), meta,
+            meta.get("history", 1),
+        )  # fmt: skip
 
 
 class AgentFolder:

@@ -8,7 +8,8 @@ Hyperparameters come from ``agents/hyperparams/<algo>.yml`` (rl-zoo3's format, k
 ``--config``; the training env is :func:`agents.envs.make_training_env` (random plant variation, reachable
 references, road motion, random disturbances; ``--env-kwargs`` overrides). The control rate: ``--action-repeat
 k`` makes the agent act every k env steps (the current, or the residual correction, is held), and
-``--horizon H`` sets γ = exp(-k ts / H) for a horizon of H seconds.
+``--horizon H`` sets γ = exp(-k ts / H) for a horizon of H seconds; ``--history h`` (rl-zoo3's
+``frame_stack``) shows the agent its last h observations, for the coil lag.
 
 The output folder holds ``agent.zip``, ``vecnormalize.pkl`` (SB3's VecNormalize: observation statistics), ``agent.json``
 (the exact command, seed, steps, wall time, library versions, the env's ts and spaces), ``evaluations.csv``
@@ -41,9 +42,9 @@ from agents.residual import DEFAULT_RESIDUAL_SCALE, RESIDUAL_BASES
 ENV_ID = "MRDamperForceTracking-v0"
 HYPERPARAMS = Path(__file__).resolve().parent / "hyperparams"
 #: rl-zoo3 keys the trainer reads itself (the rest go to the algorithm)
-ZOO_KEYS = ("n_timesteps", "policy", "n_envs", "normalize", "policy_kwargs")
+ZOO_KEYS = ("n_timesteps", "policy", "n_envs", "normalize", "policy_kwargs", "frame_stack")
 #: rl-zoo3 keys the trainer does not support
-UNSUPPORTED_ZOO_KEYS = ("frame_stack", "env_wrapper", "vec_env_wrapper", "callback", "n_eval_envs")
+UNSUPPORTED_ZOO_KEYS = ("env_wrapper", "vec_env_wrapper", "callback", "n_eval_envs")
 #: the periodic evaluation's scenario (reachable reference: the RMSE is the controller's), on the training plant
 EVAL_ENV_KWARGS = {"reference": "reachable", "excitation": "road", "duration": 0.5}
 
@@ -129,14 +130,15 @@ def evaluate_agent(policy: AgentPolicy, seeds: int, env_kwargs: dict[str, Any]) 
     return {k: float(np.mean([r[k] for r in rows])) for k in ("rmse", "return")}
 
 
-def live_policy(model: Any, env: Any, residual_scale: float, action_repeat: int) -> AgentPolicy:
+def live_policy(model: Any, env: Any, residual_scale: float, action_repeat: int, history: int = 1) -> AgentPolicy:
     """The model being trained as an :class:`AgentPolicy` (its present VecNormalize statistics and base)."""
     stats = _stats(env) or {"obs_rms": None, "clip_obs": 10.0, "epsilon": 1e-8}
     agent_env = getattr(env, "venv", env) if stats["obs_rms"] is not None else env
     base = agent_env.composer.base
     return AgentPolicy(
-        model, stats["obs_rms"], stats["clip_obs"], stats["epsilon"], base, residual_scale, action_repeat
-    )
+        model, stats["obs_rms"], stats["clip_obs"], stats["epsilon"], base, residual_scale, action_repeat,
+        history=history,
+    )  # fmt: skip
 
 
 def _stats(venv: Any) -> dict[str, Any] | None:
@@ -185,15 +187,19 @@ def train(
         args = copy.copy(args)
         args.residual, args.residual_scale = previous["residual"], previous["residual_scale"]
         args.action_repeat, args.env_kwargs = previous["action_repeat"], previous["env_kwargs"]
+        args.history = previous.get("history", 1)
     hp = {**load_hyperparams(args.algo, args.config), **(overrides or {})}
     ours, algo_kwargs = split_hyperparams(cls, hp)
+    history = args.history if getattr(args, "history", None) is not None else int(ours.get("frame_stack", 1))
     n_envs = args.n_envs or int(ours.get("n_envs", 8))
     timesteps = args.timesteps or int(float(ours.get("n_timesteps", 1e5)))
     env_kwargs = training_env_kwargs(**args.env_kwargs)
     eval_kwargs = {**EVAL_ENV_KWARGS, "plant": env_kwargs["plant"]}
     if "current_max" in env_kwargs:
         eval_kwargs["current_max"] = env_kwargs["current_max"]
-    env = make_training_env(n_envs, args.seed, args.residual, args.action_repeat, args.residual_scale, **env_kwargs)
+    env = make_training_env(
+        n_envs, args.seed, args.residual, args.action_repeat, args.residual_scale, history, **env_kwargs
+    )
     ts = float(env.venv.venv.ts)
     if args.horizon is not None:
         algo_kwargs["gamma"] = math.exp(-args.action_repeat * ts / args.horizon)
@@ -234,6 +240,7 @@ def train(
         "residual": args.residual,
         "residual_scale": args.residual_scale,
         "action_repeat": args.action_repeat,
+        "history": history,
         "ts": ts,
         "env_kwargs": env_kwargs,
         "env_observation_shape": [8],
@@ -257,7 +264,7 @@ def train(
         def _on_step(self) -> bool:
             if self.num_timesteps >= self._next:
                 self._next = self.num_timesteps + args.eval_freq
-                policy = live_policy(self.model, env, args.residual_scale, args.action_repeat)
+                policy = live_policy(self.model, env, args.residual_scale, args.action_repeat, history)
                 m = evaluate_agent(policy, args.eval_seeds, eval_kwargs)
                 self.logger.record("eval/rmse_N", m["rmse"])
                 self.logger.record("eval/return", m["return"])
@@ -327,6 +334,9 @@ def add_training_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--n-envs", type=int, help="rows of the vector env (default: the YAML's n_envs)")
     parser.add_argument("--action-repeat", type=int, default=5, help="env steps per agent action (default 5)")
     parser.add_argument("--horizon", type=float, help="set γ for a horizon of this many seconds (e.g. 0.02)")
+    parser.add_argument(
+        "--history", type=int, help="observations the agent sees at once (default: the YAML's frame_stack, or 1)"
+    )
     parser.add_argument("--env-kwargs", type=_env_kwargs, default={}, help="JSON overrides of the training env")
     parser.add_argument("--eval-freq", type=int, default=20000, help="agent steps between evaluations")
     parser.add_argument("--eval-seeds", type=int, default=2, help="episodes per evaluation (fixed seeds)")
@@ -336,7 +346,7 @@ def add_training_arguments(parser: argparse.ArgumentParser) -> None:
 
 def check_training_arguments(args: argparse.Namespace) -> None:
     """``SystemExit`` with a clear message for out-of-range settings."""
-    for name in ("timesteps", "n_envs", "eval_seeds"):
+    for name in ("timesteps", "n_envs", "eval_seeds", "history"):
         value = getattr(args, name)
         if value is not None and value < 1:
             raise SystemExit(f"--{name.replace('_', '-')} must be at least 1")

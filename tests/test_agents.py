@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import mr_env  # noqa: F401  (registers the env)
-from agents.envs import make_training_env
+from agents.envs import make_training_env, training_env_kwargs
 from agents.policy import AgentPolicy
 from agents.train import load_hyperparams, split_hyperparams
 from controllers.cascade import CascadePolicy
@@ -92,6 +92,99 @@ def test_untrained_residual_agent_is_its_base(tmp_path):
         assert float(a[0]) == pytest.approx(float(b[0]), abs=1e-6)
         obs, *_ = env.step(b)
     env.close()
+
+
+def test_observation_history_is_vecframestack():
+    """Oldest first, zeros before the episode's first observation, cleared per row at an episode start,
+    pushed only for the rows given; the terminal stack leaves the buffer alone."""
+    from agents.residual import ObservationHistory
+
+    h = ObservationHistory(2, 3, 3)
+    obs = lambda v: np.full((2, 3), v, dtype=np.float32)  # noqa: E731
+    np.testing.assert_array_equal(h.push(obs(1.0), starts=np.ones(2, bool))[0], [0, 0, 0, 0, 0, 0, 1, 1, 1])
+    h.push(obs(2.0))
+    h.push(obs(3.0), rows=np.array([True, False]))
+    np.testing.assert_array_equal(h.buffer[0], [1, 1, 1, 2, 2, 2, 3, 3, 3])
+    np.testing.assert_array_equal(h.buffer[1], [0, 0, 0, 1, 1, 1, 2, 2, 2])
+    np.testing.assert_array_equal(h.terminal(0, np.full(3, 4.0)), [2, 2, 2, 3, 3, 3, 4, 4, 4])
+    np.testing.assert_array_equal(h.buffer[0], [1, 1, 1, 2, 2, 2, 3, 3, 3])
+    h.push(obs(5.0), starts=np.array([False, True]))
+    np.testing.assert_array_equal(h.buffer[1], [0, 0, 0, 0, 0, 0, 5, 5, 5])
+    np.testing.assert_array_equal(h.buffer[0], [2, 2, 2, 3, 3, 3, 5, 5, 5])
+    with pytest.raises(ValueError, match="positive integer"):
+        ObservationHistory(2, 3, 0)
+
+
+class _Recorder:
+    """A stand-in SB3 model: records what it is shown, answers a fixed action."""
+
+    def __init__(self):
+        self.seen = []
+
+    def predict(self, obs, deterministic=True):
+        self.seen.append(np.array(obs))
+        return np.full((obs.shape[0], 1), 0.25, dtype=np.float32), None
+
+
+@pytest.mark.parametrize("residual", ["none", "cascade"])
+def test_agent_sees_the_same_history_in_training_and_evaluation(residual):
+    """AgentVecEnv (training) and AgentPolicy (evaluation) show the agent the same stacked observations,
+    across the action repeat and an episode boundary."""
+    kw = dict(duration=0.005, reference="reachable", excitation="road")
+    env = make_training_env(1, 7, residual=residual, action_repeat=5, history=3, **kw)
+    assert env.observation_space.shape == ((8 + (residual != "none")) * 3,)
+    trained = [env.reset()]
+    for _ in range(14):  # 70 env steps: one episode of 50, then into the next
+        obs, _, dones, infos = env.step(np.full((1, 1), 0.25, dtype=np.float32))
+        trained.append(obs)
+    model = _Recorder()
+    from agents.residual import make_base
+
+    single = gym.make(ENV_ID, **training_env_kwargs(**kw))
+    policy = AgentPolicy(model, base=make_base(residual, single), action_repeat=5, history=3)
+    obs, _ = single.reset(seed=7)
+    start = True
+    for _ in range(70):
+        a, _ = policy.predict(obs, None, np.array([start]))
+        obs, _, _, truncated, _ = single.step(a)
+        start = truncated
+        if truncated:
+            obs, _ = single.reset()
+    assert len(model.seen) == 14
+    for k, seen in enumerate(model.seen):
+        np.testing.assert_allclose(seen[0], trained[k][0], rtol=0, atol=1e-6, err_msg=f"agent step {k}")
+
+
+def test_train_with_history_records_it_and_the_loaded_agent_uses_it(tmp_path):
+    out = tmp_path / "ppo-h"
+    assert (
+        main(
+            [
+                "train",
+                "--algo",
+                "ppo",
+                "--timesteps",
+                "256",
+                "--history",
+                "3",
+                *TINY,
+                "--out",
+                str(out),
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
+    assert json.loads((out / "agent.json").read_text())["history"] == 3
+    env = gym.make(ENV_ID, duration=0.01)
+    policy = AgentPolicy.load(out, env)
+    assert policy.history == 3 and policy.model.observation_space.shape == (24,)
+    obs, _ = env.reset(seed=0)
+    for k in range(12):
+        a, _ = policy.predict(obs, None, np.array([k == 0]))
+        obs, *_ = env.step(a)
+    with pytest.raises(SystemExit, match="--history must be at least 1"):
+        main(["train", "--algo", "ppo", "--history", "0", *TINY, "--out", str(tmp_path / "bad")])
 
 
 def test_residual_base_that_does_not_fit_the_plant():
