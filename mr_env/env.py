@@ -11,7 +11,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from mr_env.episode import EpisodeSignals, check_episode_memory
+from mr_env.episode import MEMORY, EpisodeSignals, check_episode_memory
 from mr_env.plants import Plant, PlantVariation, make_plant, make_variation
 from mr_env.plants.base import check_current_max
 from mr_env.signals import SignalLike, make_disturbance, make_excitation, make_reference
@@ -334,6 +334,7 @@ class MRDamperForceTrackingEnv(PlantActionMap, gym.Env):
         self._ref, self._ref_raw = ep.reference[0], ep.reference_raw[0]
         self._step_plant = getattr(self.plant, "step_scalar", None) or self._step_batched
         self._memory: tuple[list[float], ...] | None = None  # the plant's memory of this episode (see reset)
+        self._f: dict[str, list[float]] = {}  # this episode's series as floats (see reset)
         self._inv_f = cfg.inv_scales.tolist()
         self.action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
         self.observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, shape=(len(OBS),), dtype=np.float32)
@@ -351,11 +352,12 @@ class MRDamperForceTrackingEnv(PlantActionMap, gym.Env):
         self.plant.reset(self._row, None if ep.plant_scales is None else ep.plant_scales[self._row])
         # The step reads this episode's row as Python floats: indexing a list and float arithmetic cost a
         # fraction of NumPy scalars' (the same IEEE operations, so bitwise what the vector env computes).
-        self._f = {name: getattr(ep, name)[0].tolist() for name in _STEP_SERIES if name != "noise"}
-        if self.force_noise_std:
-            self._f["noise"] = ep.noise[0].tolist()
+        # A series shared by every episode (a deterministic component's) is converted once.
+        for name in _STEP_SERIES + (MEMORY if ep.has_memory else ()):
+            if (name != "noise" or self.force_noise_std) and not (name in ep.shared_series and name in self._f):
+                self._f[name] = getattr(ep, name)[0].tolist()
         if ep.has_memory:
-            self._memory = (ep.a0[0].tolist(), ep.a1[0].tolist(), ep.a2[0].tolist())
+            self._memory = (self._f["a0"], self._f["a1"], self._f["a2"])
         self._force = float(self.plant.force[0])
         self._force_hist[0] = self._force
         self._prev_action = 0.0

@@ -154,13 +154,54 @@ class EpisodeSignals:
         check_episode_memory(t.size, n)
         self.components = [self._per_row(c) for c in (reference, disturbance, excitation)]
         self._shared: dict[int, tuple[np.ndarray, ...]] = {}
+        fixed = [not getattr(c, "random", True) for c in (reference, disturbance, excitation)]
+        ref_fixed, delta_fixed, motion_fixed = fixed[0] and not self.reachable, fixed[1], fixed[2]
+        #: the band is the same for every row and episode: deterministic motion and δ, no random variation
+        self.band_shared = (
+            self.has_band and motion_fixed and delta_fixed and not variation.is_random and not self.reachable
+        )
+        shared = set() if force_noise_std else {"noise"}
+        if motion_fixed:
+            shared |= {"x", "v", *MEMORY}
+        if delta_fixed:
+            shared.add("delta")
+        if ref_fixed:
+            shared.add("reference_raw")
+        if self.band_shared or not self.has_band:
+            shared |= {"band_low", "band_high"}
+        if ref_fixed and (self.band_shared or not self.feasible):
+            shared |= {"reference", "reference_rate", "reference_acc"}
+        #: series the same for every row and every episode: one row, exposed as a read-only broadcast view
+        #: (computed once; a reset does not copy it to every row)
+        self.shared_series = frozenset(shared)
+        self._base: dict[str, np.ndarray] = {}
         for name in SERIES + (MEMORY if self.has_memory else ()):
             # Stored time-major, exposed as (n, T + 1) views: a vector-env step reads one contiguous row
             # of n values per signal instead of n values a whole episode apart (cache misses).
-            setattr(self, name, np.zeros((t.size, n)).T)
+            base = np.zeros((t.size, 1 if name in shared else n))
+            self._base[name] = base
+            setattr(self, name, np.broadcast_to(base.T, (n, t.size)) if name in shared else base.T)
+        self._fixed_done = False  # the shared band and reference have been computed
+        self._fixed_infeasible = 0.0
         self.scales = np.ones((n, 2))
         self.infeasible = np.zeros(n)
         self.hidden_current = np.zeros((n, t.size - 1)) if self.reachable else None
+
+    def _put(self, name: str, sel: Any, value: Any, stop: int | None = None) -> None:
+        """Write ``value`` — (m, T + 1), or one (T + 1,) row (or a scalar) for every row — into the series
+        ``name`` for the rows ``sel``, samples ``:stop``; a shared series keeps its one row."""
+        base = self._base[name]
+        if name in self.shared_series:
+            v = np.asarray(value)
+            base[:stop, 0] = v if v.ndim < 2 else v[0]
+        else:
+            base.T[sel, :stop] = value
+
+    def _get(self, name: str, sel: Any) -> np.ndarray:
+        """The series ``name`` for the rows ``sel``: its one row (T + 1,) if shared, else (m, T + 1); writable,
+        and a view except for rows given by index (then write it back with :meth:`_put`)."""
+        base = self._base[name]
+        return base[:, 0] if name in self.shared_series else base.T[sel]
 
     def _per_row(self, component: Any) -> list[Any]:
         if getattr(component, "random", True):
@@ -203,25 +244,25 @@ class EpisodeSignals:
             if noise is not None:
                 noise[j] = self.force_noise_std * rng.standard_normal(self.t.size)
         if noise is not None:
-            self.noise[sel] = noise
+            self._put("noise", sel, noise)
         if self.reachable:
             self.hidden_current[rows] = np.stack([refs[r].current(self.t[:-1], self.current_max) for r in rows])
-        else:
+        elif not (self._fixed_done and "reference" in self.shared_series):  # (else computed, and projected, once)
             ref = self._rows_of(refs, rows, "reference")
-            self.reference_raw[sel], self.reference_rate[sel], self.reference_acc[sel] = ref[0], ref[1], ref[2]
-        self.delta[sel] = self._rows_of(dists, rows, "disturbance")[0]
+            for name, value in zip(("reference_raw", "reference_rate", "reference_acc"), ref, strict=True):
+                self._put(name, sel, value)
+            self._put("reference", sel, ref[0])
+        self._put("delta", sel, self._rows_of(dists, rows, "disturbance")[0])
         motion = self._rows_of(excs, rows, "excitation")[:2]
-        self.x[sel], self.v[sel] = motion
+        self._put("x", sel, motion[0])
+        self._put("v", sel, motion[1])
         warn_motion_range(self.plant, motion[1])
-        self.reference[sel] = self.reference_raw[sel]
-        self.band_low[sel], self.band_high[sel] = -np.inf, np.inf
         self.infeasible[rows] = 0.0
         if self.has_band:
-            # one band for every row when nothing in it differs between rows (deterministic δ and motion)
-            shared = not (
-                self.reachable or self.variation.is_random or any(getattr(c[0], "random", True) for c in (dists, excs))
-            )
-            self._bound(rows, sel, shared)
+            self._bound(rows, sel)
+        else:
+            self._put("band_low", sel, -np.inf)
+            self._put("band_high", sel, np.inf)
 
     def _rows_of(self, comps: list[Any], rows: np.ndarray, what: str) -> list[np.ndarray]:
         """The component outputs for ``rows``: (m, T + 1) arrays (time-major views), or (T + 1,) for a shared
@@ -236,53 +277,72 @@ class EpisodeSignals:
         """Scales to hand the plant at reset, or None for the nominal plant."""
         return None if self.variation.is_identity else self.scales
 
-    def _bound(self, rows: np.ndarray, sel: Any, shared: bool = False) -> None:
-        """The band (and the reachable reference) for ``rows`` (``sel`` indexes them: ``rows`` or a slice)."""
-        all_rows, rows = rows, (rows[:1] if shared else rows)
+    def _bound(self, rows: np.ndarray, sel: Any) -> None:
+        """The band (and the reachable reference) for ``rows`` (``sel`` indexes them: ``rows`` or a slice), and
+        the reference projected onto it. What is shared by every row and episode is computed once."""
+        shared_ref = "reference" in self.shared_series
+        if self.band_shared and self._fixed_done and shared_ref:
+            self.infeasible[rows] = self._fixed_infeasible
+            return
         currents: list[Any] = [0.0, self.current_max]
         if self.reachable:
             currents.append(self.hidden_current[rows].T)
-        force = self._responses(rows[:1] if shared else sel, rows.size, sel, currents)
-        f0, f1 = force[0], force[1]
-        lo, hi = np.minimum(f0, f1), np.maximum(f0, f1)
-        edges = [(lo, *_derivatives(lo, self.ts)), (hi, *_derivatives(hi, self.ts))] if self.feasible else []
-        if shared:  # same band for every row; the references may still differ
-            rows = all_rows
-            lo, hi = (np.broadcast_to(a, (rows.size, a.shape[1])) for a in (lo, hi))
-            edges = [tuple(np.broadcast_to(a, (rows.size, a.shape[1])) for a in e) for e in edges]
-        self.band_low[sel], self.band_high[sel] = lo, hi
-        if self.reachable:
-            ref = force[2]
-            self.reference_raw[sel] = ref
-            self.reference[sel] = ref
-            self.reference_rate[sel], self.reference_acc[sel] = _derivatives(ref, self.ts)
-        raw = self.reference_raw[sel]
+        if self.band_shared:
+            if not self._fixed_done:
+                force = self._responses(rows[:1], 1, sel, currents)
+                self._put("band_low", sel, np.minimum(force[0], force[1]))
+                self._put("band_high", sel, np.maximum(force[0], force[1]))
+            lo, hi = self._get("band_low", sel), self._get("band_high", sel)
+        else:
+            force = self._responses(sel, rows.size, sel, currents)
+            lo, hi = np.minimum(force[0], force[1]), np.maximum(force[0], force[1])
+            self._put("band_low", sel, lo)
+            self._put("band_high", sel, hi)
+            if self.reachable:
+                ref = force[2]
+                for name in ("reference_raw", "reference"):
+                    self._put(name, sel, ref)
+                rate, acc = _derivatives(ref, self.ts)
+                self._put("reference_rate", sel, rate)
+                self._put("reference_acc", sel, acc)
+        raw = self._get("reference_raw", sel)
         outside_lo, outside_hi = raw < lo, raw > hi
-        self.infeasible[all_rows] = np.mean(outside_lo | outside_hi, axis=1)
-        if not self.feasible:
-            return
-        self.reference[sel] = np.clip(raw, lo, hi)
-        dref, ddref = self.reference_rate[sel], self.reference_acc[sel]  # views for a slice, else copies
-        for mask, (_, d1, d2) in zip((outside_lo, outside_hi), edges, strict=True):
-            np.copyto(dref, d1, where=mask)
-            np.copyto(ddref, d2, where=mask)
-        if not isinstance(sel, slice):
-            self.reference_rate[sel], self.reference_acc[sel] = dref, ddref
+        infeasible = np.mean(outside_lo | outside_hi, axis=-1)
+        self.infeasible[rows] = infeasible
+        if self.feasible:
+            self._put("reference", sel, np.clip(raw, lo, hi))
+            dref, ddref = self._get("reference_rate", sel), self._get("reference_acc", sel)
+            for mask, edge in zip((outside_lo, outside_hi), (lo, hi), strict=True):
+                d1, d2 = _derivatives(edge, self.ts)  # where the reference is clipped, its rates are the edge's
+                np.copyto(dref, np.broadcast_to(d1, mask.shape), where=mask)
+                np.copyto(ddref, np.broadcast_to(d2, mask.shape), where=mask)
+            if not (shared_ref or isinstance(sel, slice)):  # copies of indexed rows: write them back
+                self._put("reference_rate", sel, dref)
+                self._put("reference_acc", sel, ddref)
+        if self.band_shared:
+            self._fixed_done = True
+            self._fixed_infeasible = float(np.mean(infeasible))
 
     def _responses(self, idx: Any, m: int, sel: Any, currents: list[Any]) -> list[np.ndarray]:
         """The plant's forces (m, T + 1) from rest for the ``m`` rows ``idx`` under each of ``currents`` (a
         constant in A, or (T, m)), with the rows' motion, δ and variation. With a memory plant the memory is
-        run once and kept for the steps of the rows ``sel`` (a shared band: ``m`` is 1, broadcast to them);
-        otherwise one offline response over all currents' columns."""
+        run once (one column for a shared motion) and kept for the steps of the rows ``sel``; otherwise one
+        offline response over all currents' columns."""
         T = self.t.size - 1
-        x, v, delta = self.x[idx].T, self.v[idx].T, self.delta[idx].T[:T]
+        # time-major (T + 1, m); a shared series' one row serves every column
+        x, v, delta = (self._get(k, idx) for k in ("x", "v", "delta"))
+        x, v, delta = (np.broadcast_to(a[:, None] if a.ndim == 1 else a.T, (self.t.size, m)) for a in (x, v, delta))
+        delta = delta[:T]
         scales = None if self.variation.is_identity else self.scales[idx]
         if self.has_memory:
             # rows that share a deterministic motion share the memory: one column, broadcast
-            shared_motion = not getattr(self.components[2][0], "random", True)
-            coef = self.plant.memory(x[1:, :1], v[1:, :1]) if shared_motion else self.plant.memory(x[1:], v[1:])
+            coef = (
+                self.plant.memory(x[1:, :1], v[1:, :1])
+                if "x" in self.shared_series
+                else self.plant.memory(x[1:], v[1:])
+            )
             for j, name in enumerate(MEMORY):
-                getattr(self, name)[sel, :T] = coef[:, :, j].T
+                self._put(name, sel, coef[:, :, j].T, stop=T)
             return [self.plant.response_from_memory(coef, c, delta, scales).T for c in currents]
         k = len(currents)
         current = np.concatenate([np.full((T, m), c) if np.ndim(c) == 0 else c for c in currents], axis=1)

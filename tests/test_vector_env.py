@@ -108,6 +108,31 @@ def test_gated_plant_steps_on_the_memory_run_ahead_at_reset():
     assert not make_vec(2, plant="rig").episode.has_memory
 
 
+def test_deterministic_series_are_stored_once_and_stay_right_across_resets():
+    """A deterministic component's series (and a band from deterministic motion and δ) are one row shared
+    by every row and episode: computed at the first reset, exposed as a broadcast view, never recomputed or
+    overwritten; random components keep one row each."""
+    venv = make_vec(64)  # sine reference, the paper's δ, the paper's sine motion
+    ep = venv.episode
+    assert {"reference", "reference_rate", "band_low", "delta", "x", "v", "a0"} <= ep.shared_series
+    assert ep.reference.strides[0] == 0 and ep.x.strides[0] == 0
+    venv.reset(seed=0)
+    first, rate = ep.reference[0].copy(), ep.reference_rate[0].copy()
+    assert not np.array_equal(first, ep.reference_raw[0])  # the projection onto the band did something
+    single = gym.make(ENV_ID, duration=DURATION)
+    single.reset(seed=0)
+    np.testing.assert_array_equal(first, single.unwrapped.episode.reference[0])
+    for seed in (1, 2):
+        venv.reset(seed=seed, options={"reset_mask": np.arange(64) % 2 == seed % 2})
+        np.testing.assert_array_equal(ep.reference[5], first)
+        np.testing.assert_array_equal(ep.reference_rate[5], rate)
+    mixed = make_vec(4, reference="random_multisine").episode  # a random reference on a shared band
+    assert {"band_low", "x"} <= mixed.shared_series and "reference" not in mixed.shared_series
+    assert (
+        not {"reference", "reference_raw", "x", "delta", "band_low", "a0"} & make_vec(4, **RANDOM).episode.shared_series
+    )
+
+
 def test_reset_mask_resets_only_masked_rows_and_generators_continue():
     mask = np.array([False, True, False, True])
     truncations = lockstep(RANDOM, steps=N_STEPS + 60, masks={50: mask})
