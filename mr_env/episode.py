@@ -16,6 +16,15 @@ projects the raw reference onto it: ``F*_f = clip(F*, band_low, band_high)``; wh
 clipped, F*' and F*'' are the band edge's (central differences). The reward and the metrics use F*_f.
 ``reference="reachable"`` is feasible by construction (the plant's response to a hidden current) and is
 not projected.
+
+The plant's memory and shared series
+------------------------------------
+The gated Hammerstein plant's memory (its hysteresis units) does not depend on the current: it is run over
+the episode here, with the band that needs it anyway, and kept as the coefficients of w = a0 + a1 c + a2 c²
+(:data:`MEMORY`), so a step is the coil lag, a quadratic and G(s) (bitwise the full model's step). A series
+a deterministic component gives (the paper's sine reference, δ or motion), and a band from deterministic
+motion and δ, is the same for every row and episode: it is stored once, exposed as a read-only broadcast
+view (:attr:`EpisodeSignals.shared_series`) and computed at the first reset only.
 """
 
 from __future__ import annotations
