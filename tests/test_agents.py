@@ -310,3 +310,27 @@ def test_shipped_agents_load_by_name_and_describe_their_training():
         a, _ = policy.predict(obs, None, np.array([True]))
         assert a.shape == (1,) and np.all(np.abs(a) <= 1.0)
     env.close()
+
+
+def test_seed_statistics_over_an_evaluation(tmp_path, capsys):
+    """python -m agents.seeds: mean ± sample std over a group's members per scenario, the ratio to the
+    reference; a missing member or a file that is not an evaluation is a clear error."""
+    from agents.seeds import main as seeds_main
+
+    rows = []
+    for scenario, ref, values in (("a/b", 2.0, (1.0, 2.0, 3.0)), ("c/d", 4.0, (4.0, 4.0, 10.0))):
+        rows.append({"scenario": scenario, "policy": "cascade", "rmse": ref})
+        rows += [{"scenario": scenario, "policy": f"sac-s{i}", "rmse": v} for i, v in enumerate(values)]
+    path = tmp_path / "results.json"
+    path.write_text(json.dumps({"meta": {}, "results": rows}))
+    out = tmp_path / "seeds.json"
+    assert seeds_main([str(path), "--group", "sac=sac-s0,sac-s1,sac-s2", "--json", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "| a/b | 2.0 | 2.0 ± 1.0 (3) | 1.00 |" in printed and "| c/d | 4.0 | 6.0 ± 3.5 (3) | 1.50 |" in printed
+    table = json.loads(out.read_text())["table"]
+    assert table[1]["sac"]["std"] == pytest.approx(12**0.5)
+    with pytest.raises(SystemExit, match="lacks sac-s9"):
+        seeds_main([str(path), "--group", "sac=sac-s0,sac-s9"])
+    path.write_text("[]")
+    with pytest.raises(SystemExit, match="not a mrdamper evaluate results.json"):
+        seeds_main([str(path), "--group", "sac=sac-s0"])

@@ -1,0 +1,108 @@
+"""Training-seed statistics: mean ± std over the seeds of an agent, per scenario, from ``mrdamper evaluate``.
+
+Train the seeds (``mrdamper train ... --seed S --out runs/sac-sS``), evaluate them in one run, then group them:
+
+    mrdamper evaluate --policies cascade,sac --agent sac-s1=runs/sac-s1 --agent sac-s2=runs/sac-s2 --out results/seeds
+    python -m agents.seeds results/seeds/results.json --group sac=sac,sac-s1,sac-s2
+
+For every scenario it prints (Markdown) the reference policy's RMSE, each group's RMSE as mean ± std over
+its members (the sample standard deviation, ddof = 1) and the ratio of the mean to the reference's; a
+member's own value is already its mean over the evaluation seeds.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+
+def parse_group(text: str) -> tuple[str, list[str]]:
+    """``NAME=POLICY,POLICY,...`` -> (NAME, [POLICY, ...])."""
+    name, sep, members = text.partition("=")
+    policies = [m.strip() for m in members.split(",") if m.strip()]
+    if not sep or not name.strip() or not policies:
+        raise argparse.ArgumentTypeError(f"--group must be NAME=POLICY,POLICY,..., got {text!r}")
+    return name.strip(), policies
+
+
+def seed_table(
+    results: Sequence[dict[str, Any]], groups: dict[str, list[str]], reference: str = "cascade", metric: str = "rmse"
+) -> list[dict[str, Any]]:
+    """One row per scenario: the reference's ``metric`` and, per group, mean, std and n over its members.
+
+    ``results`` are the rows of a ``mrdamper evaluate`` results.json; a group member missing from a scenario
+    is a ``ValueError`` (the statistics would silently cover fewer seeds)."""
+    by_scenario: dict[str, dict[str, float]] = {}
+    for row in results:
+        by_scenario.setdefault(row["scenario"], {})[row["policy"]] = float(row[metric])
+    table = []
+    for scenario, values in by_scenario.items():
+        if reference not in values:
+            raise ValueError(f"scenario {scenario}: no {reference!r} row (evaluate it with --policies {reference},...)")
+        out: dict[str, Any] = {"scenario": scenario, reference: values[reference]}
+        for name, members in groups.items():
+            missing = [m for m in members if m not in values]
+            if missing:
+                raise ValueError(f"scenario {scenario}: group {name!r} lacks {', '.join(missing)}")
+            xs = [values[m] for m in members]
+            mean = statistics.fmean(xs)
+            out[name] = {
+                "mean": mean,
+                "std": statistics.stdev(xs) if len(xs) > 1 else 0.0,
+                "n": len(xs),
+                "ratio": mean / values[reference] if values[reference] else float("inf"),
+            }
+        table.append(out)
+    return table
+
+
+def markdown(table: list[dict[str, Any]], groups: Sequence[str], reference: str, metric: str) -> str:
+    head = f"| scenario | {reference} {metric} (N) | " + " | ".join(
+        f"{g} (mean ± std, n) | ÷ {reference}" for g in groups
+    )
+    lines = [head + " |", "|" + "---|" * (2 + 2 * len(groups))]
+    for row in table:
+        cells = [row["scenario"], f"{row[reference]:.1f}"]
+        for g in groups:
+            s = row[g]
+            cells += [f"{s['mean']:.1f} ± {s['std']:.1f} ({s['n']})", f"{s['ratio']:.2f}"]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        prog="python -m agents.seeds", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("results", type=Path, help="a mrdamper evaluate results.json")
+    parser.add_argument(
+        "--group", type=parse_group, action="append", required=True, help="NAME=POLICY,POLICY,... (repeatable)"
+    )
+    parser.add_argument("--reference", default="cascade", help="the policy to compare with (default cascade)")
+    parser.add_argument("--metric", default="rmse", help="a results.json metric (default rmse)")
+    parser.add_argument("--json", type=Path, help="also write the table to this JSON file")
+    args = parser.parse_args(argv)
+    try:
+        data = json.loads(args.results.read_text())
+        results = data["results"]
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise SystemExit(f"{args.results}: not a mrdamper evaluate results.json ({exc})") from None
+    groups = dict(args.group)
+    try:
+        table = seed_table(results, groups, args.reference, args.metric)
+    except (ValueError, KeyError) as exc:
+        raise SystemExit(f"{args.results}: {exc}") from None
+    print(markdown(table, list(groups), args.reference, args.metric))
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps({"source": str(args.results), "groups": groups, "table": table}, indent=1))
+        print(f"wrote {args.json}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
