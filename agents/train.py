@@ -149,6 +149,12 @@ def _stats(venv: Any) -> dict[str, Any] | None:
     return {"obs_rms": venv.obs_rms, "clip_obs": venv.clip_obs, "epsilon": venv.epsilon}
 
 
+def _torch_threads() -> int:
+    import torch
+
+    return int(torch.get_num_threads())
+
+
 def _versions() -> dict[str, str]:
     import gymnasium
     import stable_baselines3
@@ -178,6 +184,10 @@ def train(
     from agents.envs import make_training_env, training_env_kwargs
 
     cls = algorithm(args.algo)
+    if getattr(args, "threads", None):
+        import torch
+
+        torch.set_num_threads(args.threads)  # small MLPs: several runs on few cores oversubscribe otherwise
     previous: dict[str, Any] = {}
     if args.resume and (Path(args.out) / META_FILE).is_file():
         # the run's own settings, whatever this command line says: the model was built for them
@@ -247,6 +257,7 @@ def train(
         "env_action_shape": [1],
         "hyperparameters": {k: (v if isinstance(v, (int, float, str, bool)) else repr(v)) for k, v in hp.items()},
         "gamma": float(model.gamma),
+        "torch_threads": _torch_threads(),
         "versions": _versions(),
     }
 
@@ -341,12 +352,17 @@ def add_training_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--eval-freq", type=int, default=20000, help="agent steps between evaluations")
     parser.add_argument("--eval-seeds", type=int, default=2, help="episodes per evaluation (fixed seeds)")
     parser.add_argument("--checkpoint-freq", type=int, default=50000, help="agent steps between checkpoints")
+    parser.add_argument(
+        "--threads",
+        type=int,
+        help="torch CPU threads (default: torch's own, one per core); 1 when several runs share the cores",
+    )
     parser.add_argument("--no-progress", dest="progress", action="store_false", help="no progress bar")
 
 
 def check_training_arguments(args: argparse.Namespace) -> None:
     """``SystemExit`` with a clear message for out-of-range settings."""
-    for name in ("timesteps", "n_envs", "eval_seeds", "history"):
+    for name in ("timesteps", "n_envs", "eval_seeds", "history", "threads"):
         value = getattr(args, name)
         if value is not None and value < 1:
             raise SystemExit(f"--{name.replace('_', '-')} must be at least 1")

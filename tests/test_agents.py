@@ -157,25 +157,10 @@ def test_agent_sees_the_same_history_in_training_and_evaluation(residual):
 
 def test_train_with_history_records_it_and_the_loaded_agent_uses_it(tmp_path):
     out = tmp_path / "ppo-h"
-    assert (
-        main(
-            [
-                "train",
-                "--algo",
-                "ppo",
-                "--timesteps",
-                "256",
-                "--history",
-                "3",
-                *TINY,
-                "--out",
-                str(out),
-                "--no-progress",
-            ]
-        )
-        == 0
-    )
-    assert json.loads((out / "agent.json").read_text())["history"] == 3
+    argv = ["train", "--algo", "ppo", "--timesteps", "256", "--history", "3", "--threads", "1", *TINY]
+    assert main([*argv, "--out", str(out), "--no-progress"]) == 0
+    meta = json.loads((out / "agent.json").read_text())
+    assert meta["history"] == 3 and meta["torch_threads"] == 1
     env = gym.make(ENV_ID, duration=0.01)
     policy = AgentPolicy.load(out, env)
     assert policy.history == 3 and policy.model.observation_space.shape == (24,)
