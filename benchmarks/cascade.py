@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import argparse
 import itertools
-import json
 import math
 import sys
 from concurrent.futures import ProcessPoolExecutor
@@ -37,6 +36,7 @@ import numpy as np
 from controllers.cascade import C_TS, M_TS, OMEGA_I_TS, OMEGA_O_TS
 from controllers.cascade import HOLD_FORCE_PER_A as HOLD
 from controllers.evaluate import EXCITATIONS, Scenario, episode_metrics, make_policy, run_policy
+from mr_env.results import write_json
 
 TARGET_SINE = 40.0  # N, hammerstein/sine/sine-0.131/paper (goal 20)
 TARGET_REACHABLE = 10.0  # N, every reachable-reference scenario
@@ -235,9 +235,7 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("--seeds and --jobs must be >= 1 and --duration > 0.1 s (the metrics skip the first 0.1 s)")
     out = sweep(args) if args.sweep else table(args)
     if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(out, indent=2, default=str))
-        print(f"wrote {args.json}")
+        write_json(args.json, out)
     return 0
 
 

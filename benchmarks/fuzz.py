@@ -13,7 +13,6 @@ one vector env for N env-steps and samples its resident memory, which must stay 
 from __future__ import annotations
 
 import argparse
-import json
 import resource
 import sys
 import time
@@ -25,6 +24,7 @@ import numpy as np
 from tqdm import tqdm
 
 import mr_env  # noqa: F401  (registers the env)
+from mr_env.results import write_json
 
 ENV_ID = "MRDamperForceTracking-v0"
 ACTION_CLASSES = ("random", "bang-bang", "out-of-range", "huge")
@@ -137,9 +137,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"soak: {s['env_steps']:,} env-steps, RSS {s['rss_mib'][0]:.0f} -> {s['rss_mib'][-1]:.0f} MiB "
               f"(growth {s['growth_mib']:+.1f} MiB)")  # fmt: skip
     out["time_s"] = time.perf_counter() - t0
-    args.json.parent.mkdir(parents=True, exist_ok=True)
-    args.json.write_text(json.dumps(out, indent=1) + "\n")
-    print(f"wrote {args.json} ({out['time_s']:.0f} s)")
+    write_json(args.json, out, indent=1, note=f" ({out['time_s']:.0f} s)")
     bad = sum(r["non_finite"] + r["outside_space"] + len(r["crashes"]) for r in out["plants"].values())
     return 1 if bad else 0
 

@@ -18,7 +18,6 @@ Bounds (issue 8): excursion ≤ 50 N (goal 20 N); rest force ≤ 10 N; step time
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from pathlib import Path
@@ -39,6 +38,7 @@ from mr_env.plants.validity import (
     step_lag,
     stop_force,
 )
+from mr_env.results import write_json
 
 REST_BOUND = 10.0
 LAG_TOLERANCE_MS = 2.0
@@ -154,9 +154,8 @@ def main(argv: list[str] | None = None) -> int:
                 print()
             r["within_bounds"] = bool(ok)
             print(f"  within every bound: {'yes' if ok else 'NO'}")
-    args.json.parent.mkdir(parents=True, exist_ok=True)
-    args.json.write_text(json.dumps(results, indent=1) + "\n")
-    print(f"\nwrote {args.json} ({results['time_s']:.0f} s)")
+    print()
+    write_json(args.json, results, indent=1, note=f" ({results['time_s']:.0f} s)")
     return 0
 
 

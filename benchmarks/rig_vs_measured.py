@@ -19,7 +19,6 @@ Tests of one sample time are simulated as one batch (padded to the longest by ho
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from pathlib import Path
@@ -32,6 +31,7 @@ sys.path.insert(0, str(ROOT))
 from mr_env.identification.data import DamperTest, read_utfsm  # noqa: E402
 from mr_env.metrics import rmse  # noqa: E402
 from mr_env.plants.rig import BoucWenParams, simulate  # noqa: E402
+from mr_env.results import write_json  # noqa: E402
 
 #: Where the measured tests are looked for: inside the repository, then the shared folder beside it.
 DATA_CANDIDATES = (ROOT / "data" / "utfsm-sine-tests", ROOT.parent / "shared" / "data" / "utfsm-sine-tests")
@@ -118,9 +118,7 @@ def main(argv: list[str] | None = None) -> int:
         f"excluded, {args.method}, {elapsed:.1f} s"
     )
     if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(res, indent=2))
-        print(f"wrote {args.json}")
+        write_json(args.json, res)
     return 0
 
 

@@ -11,7 +11,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 import time
 from pathlib import Path
 from typing import Any
@@ -22,6 +21,7 @@ from stable_baselines3.common.vec_env import VecEnvWrapper
 from agents.envs import make_training_env
 from agents.policy import algorithm
 from agents.train import load_hyperparams, split_hyperparams
+from mr_env.results import write_json
 
 
 class StepTimer(VecEnvWrapper):
@@ -83,9 +83,7 @@ def main(argv: list[str] | None = None) -> int:
             f"time in the env {ours_env:.0%} (Pendulum {pend_env:.0%})"
         )
     if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(out, indent=2))
-        print(f"wrote {args.json}")
+        write_json(args.json, out)
     return 0
 
 

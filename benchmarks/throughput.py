@@ -16,7 +16,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 import platform
 import time
 from pathlib import Path
@@ -25,6 +24,7 @@ import gymnasium as gym
 import numpy as np
 
 import mr_env
+from mr_env.results import write_json
 
 
 def time_env(env_id: str, steps: int, repeats: int, **kwargs) -> tuple[float, float]:
@@ -201,9 +201,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     print("(the 10 kHz loop leaves 100 µs per step)")
     if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(result, indent=2))
-        print(f"wrote {args.json}")
+        write_json(args.json, result)
     return 0
 
 
