@@ -3,16 +3,19 @@ composition and the action repeat of :mod:`agents.residual`, and the training di
 
 The training distribution randomises what the evaluation varies (``training_env_kwargs``): plant variation
 ``"random"``, the reachable reference (random currents under the episode's motion), road excitation, and a
-random multisine disturbance. Evaluation always runs the env at its own ``ts``.
+random multisine disturbance. A *mix* of configurations (``mrdamper train --env-kwargs '[{...}, {...}]'``)
+splits the rows among them (:class:`ConcatVecEnv`): plants, reference kinds and excitations side by side in
+one training batch. Evaluation always runs the env at its own ``ts``.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
-from stable_baselines3.common.vec_env import VecEnvWrapper
+from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
 import mr_env
 from agents.residual import DEFAULT_RESIDUAL_SCALE, ActionComposer, ObservationHistory, make_base
@@ -35,6 +38,86 @@ def training_env_kwargs(**overrides: Any) -> dict[str, Any]:
     return {**TRAINING_ENV_KWARGS, **overrides}
 
 
+class ConcatVecEnv(VecEnv):
+    """SB3 VecEnvs side by side as one, their rows concatenated in order (a training mix of configurations).
+
+    ``seed(s)`` seeds row ``i`` of the whole batch with ``s + i``; the attribute methods map each requested
+    index to its sub-env. The sub-envs must share the observation and action spaces."""
+
+    def __init__(self, venvs: Sequence[VecEnv]) -> None:
+        self.venvs = list(venvs)
+        if not self.venvs:
+            raise ValueError("ConcatVecEnv needs at least one VecEnv")
+        first = self.venvs[0]
+        for v in self.venvs[1:]:
+            if v.observation_space != first.observation_space or v.action_space != first.action_space:
+                raise ValueError(
+                    "the configurations of a mix must share the observation and action spaces, got "
+                    f"{first.observation_space}/{first.action_space} and {v.observation_space}/{v.action_space}"
+                )
+        starts = np.cumsum([0] + [v.num_envs for v in self.venvs])
+        self._slices = [slice(int(a), int(b)) for a, b in zip(starts[:-1], starts[1:], strict=True)]
+        super().__init__(int(starts[-1]), first.observation_space, first.action_space)
+
+    def _where(self, indices: Any) -> list[tuple[VecEnv, list[int]]]:
+        """(sub-env, its local indices) for global ``indices``, in order."""
+        out: list[tuple[VecEnv, list[int]]] = []
+        for i in self._get_indices(indices):
+            j = next(k for k, sl in enumerate(self._slices) if sl.start <= i < sl.stop)
+            if not out or out[-1][0] is not self.venvs[j]:
+                out.append((self.venvs[j], []))
+            out[-1][1].append(i - self._slices[j].start)
+        return out
+
+    def reset(self) -> np.ndarray:
+        obs = np.concatenate([v.reset() for v in self.venvs])
+        self.reset_infos = [info for v in self.venvs for info in v.reset_infos]
+        return obs
+
+    def step_async(self, actions: np.ndarray) -> None:
+        for v, sl in zip(self.venvs, self._slices, strict=True):
+            v.step_async(actions[sl])
+
+    def step_wait(self):
+        results = [v.step_wait() for v in self.venvs]
+        self.reset_infos = [info for v in self.venvs for info in v.reset_infos]
+        obs, rewards, dones = (np.concatenate([r[j] for r in results]) for j in range(3))
+        return obs, rewards, dones, [info for r in results for info in r[3]]
+
+    def seed(self, seed: int | None = None) -> Sequence[None | int]:
+        return [
+            s
+            for v, sl in zip(self.venvs, self._slices, strict=True)
+            for s in v.seed(None if seed is None else seed + sl.start)
+        ]
+
+    def close(self) -> None:
+        for v in self.venvs:
+            v.close()
+
+    def get_attr(self, attr_name: str, indices: Any = None) -> list[Any]:
+        return [x for v, local in self._where(indices) for x in v.get_attr(attr_name, local)]
+
+    def set_attr(self, attr_name: str, value: Any, indices: Any = None) -> None:
+        for v, local in self._where(indices):
+            v.set_attr(attr_name, value, local)
+
+    def env_method(self, method_name: str, *method_args: Any, indices: Any = None, **method_kwargs: Any) -> list[Any]:
+        return [
+            x
+            for v, local in self._where(indices)
+            for x in v.env_method(method_name, *method_args, indices=local, **method_kwargs)
+        ]
+
+    def env_is_wrapped(self, wrapper_class: type, indices: Any = None) -> list[bool]:
+        return [x for v, local in self._where(indices) for x in v.env_is_wrapped(wrapper_class, local)]
+
+
+def _natives(venv: VecEnv) -> list[Any]:
+    """The native vector envs behind an :class:`Sb3VecEnv` or a :class:`ConcatVecEnv` of them."""
+    return [n for v in venv.venvs for n in _natives(v)] if isinstance(venv, ConcatVecEnv) else [venv.venv]
+
+
 class AgentVecEnv(VecEnvWrapper):
     """An :class:`Sb3VecEnv` as the agent sees it: residual composition and action repeat.
 
@@ -48,7 +131,7 @@ class AgentVecEnv(VecEnvWrapper):
 
     def __init__(
         self,
-        venv: Sb3VecEnv,
+        venv: Sb3VecEnv | ConcatVecEnv,
         base: Any | None = None,
         action_repeat: int = 1,
         residual_scale: float = 0.3,
@@ -56,12 +139,17 @@ class AgentVecEnv(VecEnvWrapper):
     ) -> None:
         if int(action_repeat) != action_repeat or action_repeat < 1:
             raise ValueError(f"action_repeat must be a positive integer, got {action_repeat!r}")
-        n_steps = venv.venv.n_steps
-        if n_steps % int(action_repeat):
-            raise ValueError(
-                f"action_repeat ({action_repeat}) must divide the episode's {n_steps} steps, so every episode "
-                "ends on an agent step"
-            )
+        natives = _natives(venv)
+        #: the env's sample time (s); a mix shares it
+        self.ts = float(natives[0].ts)
+        if any(not np.isclose(n.ts, self.ts) for n in natives):
+            raise ValueError(f"the configurations of a mix must share ts, got {[n.ts for n in natives]}")
+        for n_steps in (n.n_steps for n in natives):
+            if n_steps % int(action_repeat):
+                raise ValueError(
+                    f"action_repeat ({action_repeat}) must divide the episode's {n_steps} steps, so every episode "
+                    "ends on an agent step"
+                )
         self.composer = ActionComposer(venv.num_envs, base, residual_scale)
         self.action_repeat = int(action_repeat)
         dim = venv.observation_space.shape[0] + self.composer.extra_obs
@@ -109,12 +197,21 @@ def make_training_env(
     action_repeat: int = 1,
     residual_scale: float = DEFAULT_RESIDUAL_SCALE,
     history: int = 1,
+    mix: Sequence[dict[str, Any]] | None = None,
     **env_kwargs: Any,
 ) -> AgentVecEnv:
     """The agent's training env: ``n_envs`` rows of ``training_env_kwargs(**env_kwargs)``, row ``i`` seeded
-    ``seed + i``, with the residual base ``residual``, ``action_repeat`` and the observation ``history``."""
-    native = gym.make_vec(mr_env.ENV_ID, num_envs=n_envs, **training_env_kwargs(**env_kwargs))
-    base = make_base(residual, native)
-    sb3 = Sb3VecEnv(native)
-    sb3.seed(seed)
-    return AgentVecEnv(sb3, base, action_repeat, residual_scale, history)
+    ``seed + i``, with the residual base ``residual``, ``action_repeat`` and the observation ``history``.
+
+    ``mix``: configurations (each overriding ``training_env_kwargs(**env_kwargs)``) that share the rows as
+    evenly as possible, in order (:class:`ConcatVecEnv`); the base policy must fit each of them."""
+    configs = [training_env_kwargs(**{**env_kwargs, **c}) for c in mix] if mix else [training_env_kwargs(**env_kwargs)]
+    if n_envs < len(configs):
+        raise ValueError(f"a mix of {len(configs)} configurations needs n_envs >= {len(configs)}, got {n_envs}")
+    sizes = [n_envs // len(configs) + (j < n_envs % len(configs)) for j in range(len(configs))]
+    natives = [gym.make_vec(mr_env.ENV_ID, num_envs=m, **c) for m, c in zip(sizes, configs, strict=True)]
+    bases = [make_base(residual, n) for n in natives]  # each configuration must fit the base
+    subs = [Sb3VecEnv(n) for n in natives]
+    venv: Sb3VecEnv | ConcatVecEnv = subs[0] if len(subs) == 1 else ConcatVecEnv(subs)
+    venv.seed(seed)
+    return AgentVecEnv(venv, bases[0], action_repeat, residual_scale, history)

@@ -203,14 +203,18 @@ def train(
     history = args.history if getattr(args, "history", None) is not None else int(ours.get("frame_stack", 1))
     n_envs = args.n_envs or int(ours.get("n_envs", 8))
     timesteps = args.timesteps or int(float(ours.get("n_timesteps", 1e5)))
-    env_kwargs = training_env_kwargs(**args.env_kwargs)
-    eval_kwargs = {**EVAL_ENV_KWARGS, "plant": env_kwargs["plant"]}
-    if "current_max" in env_kwargs:
-        eval_kwargs["current_max"] = env_kwargs["current_max"]
+    # --env-kwargs: one configuration (a JSON object), or a mix of them (a list) sharing the rows
+    mix = [dict(c) for c in args.env_kwargs] if isinstance(args.env_kwargs, list) else None
+    env_kwargs: Any = [training_env_kwargs(**c) for c in mix] if mix else training_env_kwargs(**args.env_kwargs)
+    first = env_kwargs[0] if mix else env_kwargs  # the periodic evaluation runs on its plant
+    eval_kwargs = {**EVAL_ENV_KWARGS, "plant": first["plant"]}
+    if "current_max" in first:
+        eval_kwargs["current_max"] = first["current_max"]
     env = make_training_env(
-        n_envs, args.seed, args.residual, args.action_repeat, args.residual_scale, history, **env_kwargs
-    )
-    ts = float(env.venv.venv.ts)
+        n_envs, args.seed, args.residual, args.action_repeat, args.residual_scale, history, mix=mix,
+        **({} if mix else env_kwargs),
+    )  # fmt: skip
+    ts = env.ts
     if args.horizon is not None:
         algo_kwargs["gamma"] = math.exp(-args.action_repeat * ts / args.horizon)
     out = Path(args.out)
@@ -316,13 +320,20 @@ def train(
 
 
 # ---- CLI -----------------------------------------------------------------------------------------
-def _env_kwargs(text: str) -> dict[str, Any]:
+def _env_kwargs(text: str) -> dict[str, Any] | list[dict[str, Any]]:
+    """A JSON object (one configuration) or a non-empty list of them (a mix sharing the rows)."""
     try:
         value = json.loads(text)
     except ValueError as exc:
-        raise argparse.ArgumentTypeError(f"--env-kwargs must be a JSON object, got {text!r} ({exc})") from None
+        raise argparse.ArgumentTypeError(
+            f"--env-kwargs must be a JSON object or a list of objects, got {text!r} ({exc})"
+        ) from None
+    if isinstance(value, list) and value and all(isinstance(v, dict) for v in value):
+        return value
     if not isinstance(value, dict):
-        raise argparse.ArgumentTypeError(f"--env-kwargs must be a JSON object, got {text!r}")
+        raise argparse.ArgumentTypeError(
+            f"--env-kwargs must be a JSON object or a non-empty list of objects, got {text!r}"
+        )
     return value
 
 
@@ -348,7 +359,12 @@ def add_training_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--history", type=int, help="observations the agent sees at once (default: the YAML's frame_stack, or 1)"
     )
-    parser.add_argument("--env-kwargs", type=_env_kwargs, default={}, help="JSON overrides of the training env")
+    parser.add_argument(
+        "--env-kwargs",
+        type=_env_kwargs,
+        default={},
+        help="JSON overrides of the training env; a list of objects is a mix sharing the rows",
+    )
     parser.add_argument("--eval-freq", type=int, default=20000, help="agent steps between evaluations")
     parser.add_argument("--eval-seeds", type=int, default=2, help="episodes per evaluation (fixed seeds)")
     parser.add_argument("--checkpoint-freq", type=int, default=50000, help="agent steps between checkpoints")

@@ -319,3 +319,45 @@ def test_seed_statistics_over_an_evaluation(tmp_path, capsys):
     path.write_text("[]")
     with pytest.raises(SystemExit, match="not a mrdamper evaluate results.json"):
         seeds_main([str(path), "--group", "sac=sac-s0"])
+
+
+def test_a_training_mix_splits_the_rows_and_seeds_them_as_single_envs():
+    """--env-kwargs as a list: the rows are split among the configurations, in order; row i is seeded
+    seed + i, so each row's first observation is a single env's of its configuration."""
+    from agents.envs import ConcatVecEnv
+
+    mix = [
+        {"duration": 0.005},
+        {"plant": "rig", "reference": "random_multisine", "excitation": "mixed", "duration": 0.005},
+    ]
+    env = make_training_env(5, 11, action_repeat=5, mix=mix)
+    concat = env.venv
+    assert isinstance(concat, ConcatVecEnv) and [v.num_envs for v in concat.venvs] == [3, 2] and env.num_envs == 5
+    obs = env.reset()
+    for i in range(5):
+        single = gym.make(ENV_ID, **training_env_kwargs(**mix[0 if i < 3 else 1]))
+        np.testing.assert_array_equal(obs[i], single.reset(seed=11 + i)[0])
+    assert concat.get_attr("ts", [0, 4]) == [1e-4, 1e-4]
+    for _ in range(2):  # through an episode end (50 env steps = 10 agent steps)
+        for _ in range(10):
+            obs, reward, dones, infos = env.step(np.zeros((5, 1), dtype=np.float32))
+        assert dones.all() and all("terminal_observation" in info for info in infos)
+    with pytest.raises(ValueError, match="needs n_envs >= 2"):
+        make_training_env(1, 0, mix=mix)
+    with pytest.raises(ValueError, match="residual base 'cascade' does not fit"):
+        make_training_env(
+            2, 0, residual="cascade", mix=[{}, {"plant": "linear", "reference": "sine", "plant_variation": "none"}]
+        )
+
+
+def test_train_on_a_mix_records_every_configuration(tmp_path):
+    out = tmp_path / "ppo-mix"
+    mix = '[{"excitation": "mixed"}, {"plant": "rig", "reference": "random_multisine"}]'
+    argv = ["train", "--algo", "ppo", "--timesteps", "256", "--n-envs", "2", "--eval-freq", "256", "--eval-seeds", "1"]
+    assert main([*argv, "--env-kwargs", mix, "--out", str(out), "--no-progress"]) == 0
+    meta = json.loads((out / "agent.json").read_text())
+    assert [c["plant"] for c in meta["env_kwargs"]] == ["hammerstein", "rig"]
+    assert meta["env_kwargs"][0]["excitation"] == "mixed" and meta["evaluation_env_kwargs"]["plant"] == "hammerstein"
+    for bad in ("[]", "[1]", '"sine"'):
+        with pytest.raises(SystemExit):
+            main([*argv, "--env-kwargs", bad, "--out", str(tmp_path / "bad")])
