@@ -18,8 +18,7 @@ import numpy as np
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
 import mr_env
-from agents.residual import DEFAULT_RESIDUAL_SCALE, ActionComposer, ObservationHistory, make_base
-from mr_env.env import OBS_BOUND
+from agents.residual import DEFAULT_RESIDUAL_SCALE, ActionComposer, make_base, make_history
 from mr_env.sb3 import Sb3VecEnv
 
 #: The default training scenario (see the module docstring); each key can be overridden.
@@ -30,6 +29,36 @@ TRAINING_ENV_KWARGS: dict[str, Any] = {
     "disturbance": "random_multisine",
     "plant_variation": "random",
     "duration": 0.5,
+}
+
+
+#: named training mixes (``mrdamper train --env-kwargs NAME``), each row configuration over
+#: :data:`TRAINING_ENV_KWARGS` (random plant variation, random multisine δ, 0.5 s):
+#:
+#: * ``coverage`` — what the default evaluation asks, for one pure agent: both plants, reachable references and
+#:   the paper's sine reference made feasible (its δ), on one of the paper's four sine tests or the road per
+#:   episode (``excitation="mixed"``);
+#: * ``rig-mismatch`` — where the cascade's model is wrong, for a residual agent: the rig and rigs with their
+#:   Bouc–Wen parameters perturbed by ×[0.7, 1.3] per episode, mostly reachable references.
+TRAINING_MIXES: dict[str, list[dict[str, Any]]] = {
+    "coverage": [
+        {"reference": "reachable", "excitation": "mixed"},
+        {"plant": "rig", "reference": "reachable", "excitation": "mixed"},
+        {"reference": "sine", "excitation": "mixed", "disturbance": "paper"},
+        {"plant": "rig", "reference": "sine", "excitation": "mixed", "disturbance": "paper"},
+    ],
+    "rig-mismatch": [
+        {"plant": "rig", "reference": "reachable", "excitation": "mixed"},
+        {"plant": "rig", "reference": "reachable", "excitation": "mixed", "plant_kwargs": {"perturbation": 0.3}},
+        {"plant": "rig", "reference": "reachable", "excitation": "mixed", "plant_kwargs": {"perturbation": 0.3}},
+        {
+            "plant": "rig",
+            "reference": "sine",
+            "excitation": "mixed",
+            "disturbance": "paper",
+            "plant_kwargs": {"perturbation": 0.3},
+        },
+    ],  # fmt: skip
 }
 
 
@@ -119,14 +148,20 @@ def _natives(venv: VecEnv) -> list[Any]:
 
 
 class AgentVecEnv(VecEnvWrapper):
-    """An :class:`Sb3VecEnv` as the agent sees it: residual composition and action repeat.
+    """An :class:`Sb3VecEnv` as the agent sees it: residual composition, action repeat, observation history,
+    the training reward.
 
     Args:
         venv: the SB3 view of the native vector env.
         base: the residual base policy (``predict`` on raw observations) or None.
         action_repeat: env steps per agent action (``n_steps`` must be a multiple of it).
         residual_scale: the bound of the residual correction.
-        history: observations the agent sees at once, its last ``history`` (:class:`ObservationHistory`).
+        history: observations the agent sees at once (:func:`agents.residual.make_history`);
+            history_stride: env steps between two of them; history_encoding: ``"raw"`` or ``"diff"``;
+            history_rate: ``"env"`` (pushed every env step) or ``"decision"`` (legacy agents).
+        expert: a policy (``predict`` on raw observations) run beside the agent at every env step, whose
+            action at each decision step is :attr:`expert_action` (the labels of :mod:`agents.pretrain`).
+        reward: the training reward transform (:class:`agents.reward.RewardTransform`) or None (the env's).
     """
 
     def __init__(
@@ -136,6 +171,11 @@ class AgentVecEnv(VecEnvWrapper):
         action_repeat: int = 1,
         residual_scale: float = 0.3,
         history: int = 1,
+        history_stride: int = 1,
+        history_encoding: str = "raw",
+        history_rate: str = "env",
+        expert: Any | None = None,
+        reward: Any | None = None,
     ) -> None:
         if int(action_repeat) != action_repeat or action_repeat < 1:
             raise ValueError(f"action_repeat must be a positive integer, got {action_repeat!r}")
@@ -151,19 +191,47 @@ class AgentVecEnv(VecEnvWrapper):
                     "ends on an agent step"
                 )
         self.composer = ActionComposer(venv.num_envs, base, residual_scale)
+        self.expert = None if expert is None else ActionComposer(venv.num_envs, expert)
+        self.reward = reward
         self.action_repeat = int(action_repeat)
         dim = venv.observation_space.shape[0] + self.composer.extra_obs
-        self.history = ObservationHistory(venv.num_envs, dim, history)
-        space = gym.spaces.Box(-OBS_BOUND, OBS_BOUND, shape=(dim * self.history.length,), dtype=np.float32)
-        super().__init__(venv, observation_space=space)
+        self.history = make_history(venv.num_envs, dim, history, history_stride, history_encoding, history_rate)
+        self.env_rate = history_rate == "env"
+        shortest = min(n.n_steps for n in natives)
+        if self.env_rate and self.history.window > shortest:
+            raise ValueError(
+                f"an observation history of {history} samples {history_stride} apart spans {self.history.window} env "
+                f"steps ({self.history.window * self.ts * 1e3:g} ms), longer than the episode's {shortest} steps"
+            )
+        super().__init__(venv, observation_space=self.history.space())
         self._obs: np.ndarray | None = None
         self._actions: np.ndarray | None = None
 
+    @property
+    def expert_action(self) -> np.ndarray:
+        """The expert's action (n, 1) for the last observation returned (needs ``expert``)."""
+        if self.expert is None:
+            raise ValueError("this env has no expert (make_training_env(..., expert=...))")
+        return self.expert.base_action
+
+    def _see(self, obs: np.ndarray, starts: np.ndarray, push: bool) -> np.ndarray | None:
+        """One env step's observation: the base and the expert act on it (once per env step); the history
+        takes it at the env's rate (or at decisions, ``push``)."""
+        seen = self.composer.observe(obs)
+        if self.expert is not None:
+            self.expert.observe(obs)
+        if self.env_rate or push:
+            return self.history.push(seen, starts=starts, rows=None if self.env_rate else np.ones(len(obs), bool))
+        return None
+
     def reset(self) -> np.ndarray:
         obs = self.venv.reset()
-        self.composer.episode_start(np.ones(self.num_envs, dtype=bool))
+        starts = np.ones(self.num_envs, dtype=bool)
+        self.composer.episode_start(starts)
+        if self.expert is not None:
+            self.expert.episode_start(starts)
         self._obs = obs
-        return self.history.push(self.composer.observe(obs), starts=np.ones(self.num_envs, dtype=bool)).copy()
+        return self._see(obs, starts, True).copy()
 
     def step_async(self, actions: np.ndarray) -> None:
         self._actions = np.asarray(actions)
@@ -173,21 +241,25 @@ class AgentVecEnv(VecEnvWrapper):
             raise RuntimeError("call reset() and step_async(actions) before step_wait()")
         correction = self._actions
         total = np.zeros(self.num_envs, dtype=np.float32)
+        no_starts = np.zeros(self.num_envs, dtype=bool)
         for j in range(self.action_repeat):
             if j:
-                self.composer.observe(self._obs)  # the base policy acts at every env step
+                self._see(self._obs, no_starts, False)
             obs, reward, dones, infos = self.venv.step(self.composer.compose(correction))
-            total += reward
+            total += reward if self.reward is None else self.reward(reward)
             self._obs = obs
-            if dones.any():  # n_steps % action_repeat == 0: episodes end on the last sub-step
-                self.composer.episode_start(dones)
+        # n_steps % action_repeat == 0: episodes end on the last sub-step only
         self._actions = None
         for i in np.flatnonzero(dones):  # the terminal observation as the agent would have seen it
             terminal = np.asarray(infos[i]["terminal_observation"], dtype=np.float32)
             if self.composer.extra_obs:  # the base action of the last step stands in for the next one
                 terminal = np.append(terminal, self.composer.base_action[i]).astype(np.float32)
             infos[i]["terminal_observation"] = self.history.terminal(i, terminal)
-        return self.history.push(self.composer.observe(obs), starts=dones).copy(), total, dones, infos
+        if dones.any():
+            self.composer.episode_start(dones)
+            if self.expert is not None:
+                self.expert.episode_start(dones)
+        return self._see(obs, dones, True).copy(), total, dones, infos
 
 
 def make_training_env(
@@ -198,20 +270,32 @@ def make_training_env(
     residual_scale: float = DEFAULT_RESIDUAL_SCALE,
     history: int = 1,
     mix: Sequence[dict[str, Any]] | None = None,
+    history_stride: int = 1,
+    history_encoding: str = "raw",
+    history_rate: str = "env",
+    expert: str = "none",
+    reward: Any | None = None,
     **env_kwargs: Any,
 ) -> AgentVecEnv:
     """The agent's training env: ``n_envs`` rows of ``training_env_kwargs(**env_kwargs)``, row ``i`` seeded
-    ``seed + i``, with the residual base ``residual``, ``action_repeat`` and the observation ``history``.
+    ``seed + i``, with the residual base ``residual``, ``action_repeat``, the observation ``history``
+    (``history_stride``, ``history_encoding``, ``history_rate``: :class:`AgentVecEnv`), an ``expert`` policy
+    by name (``"cascade"``, ``"pid"``) labelling every decision, and the training ``reward`` transform.
 
     ``mix``: configurations (each overriding ``training_env_kwargs(**env_kwargs)``) that share the rows as
-    evenly as possible, in order (:class:`ConcatVecEnv`); the base policy must fit each of them."""
+    evenly as possible, in order (:class:`ConcatVecEnv`); the base and the expert must fit each of them."""
     configs = [training_env_kwargs(**{**env_kwargs, **c}) for c in mix] if mix else [training_env_kwargs(**env_kwargs)]
     if n_envs < len(configs):
         raise ValueError(f"a mix of {len(configs)} configurations needs n_envs >= {len(configs)}, got {n_envs}")
     sizes = [n_envs // len(configs) + (j < n_envs % len(configs)) for j in range(len(configs))]
     natives = [gym.make_vec(mr_env.ENV_ID, num_envs=m, **c) for m, c in zip(sizes, configs, strict=True)]
     bases = [make_base(residual, n) for n in natives]  # each configuration must fit the base
+    experts = [make_base(expert, n) for n in natives]
     subs = [Sb3VecEnv(n) for n in natives]
     venv: Sb3VecEnv | ConcatVecEnv = subs[0] if len(subs) == 1 else ConcatVecEnv(subs)
     venv.seed(seed)
-    return AgentVecEnv(venv, bases[0], action_repeat, residual_scale, history)
+    # one base (and expert) over all rows: built from the env's interface, which a mix shares; its state is per row
+    return AgentVecEnv(
+        venv, bases[0], action_repeat, residual_scale, history, history_stride, history_encoding, history_rate,
+        experts[0], reward,
+    )  # fmt: skip

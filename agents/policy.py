@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from agents.residual import ActionComposer, ObservationHistory, make_base
+from agents.residual import ActionComposer, make_base, make_history
 
 #: the files of a trained agent's folder
 MODEL_FILE, STATS_FILE, META_FILE = "agent.zip", "vecnormalize.pkl", "agent.json"
@@ -41,6 +41,79 @@ def rl_available() -> bool:
     return importlib.util.find_spec("stable_baselines3") is not None and importlib.util.find_spec("torch") is not None
 
 
+def _layers(modules: Any) -> list[tuple[str, Any]] | None:
+    """An ``nn.Sequential`` (or a list of modules) of Linear / ReLU / Tanh / Identity / Flatten layers as NumPy
+    steps; None if it holds anything else."""
+    import torch.nn as nn
+
+    steps: list[tuple[str, Any]] = []
+    for m in modules:
+        if isinstance(m, nn.Linear):
+            w = m.weight.detach().numpy().astype(np.float32).T.copy()
+            b = None if m.bias is None else m.bias.detach().numpy().astype(np.float32).copy()
+            steps.append(("linear", (w, b)))
+        elif isinstance(m, nn.ReLU):
+            steps.append(("relu", None))
+        elif isinstance(m, nn.Tanh):
+            steps.append(("tanh", None))
+        elif isinstance(m, nn.Sequential):
+            inner = _layers(m)
+            if inner is None:
+                return None
+            steps += inner
+        elif not isinstance(m, (nn.Identity, nn.Flatten)):
+            return None
+    return steps
+
+
+def numpy_actor(model: Any) -> Any | None:
+    """The deterministic action of an SB3 MLP policy (TD3, SAC, TQC, PPO on a flat Box) as a NumPy function of
+    normalised observations (n, d) -> (n, 1), the same numbers as ``model.predict(obs, deterministic=True)`` to
+    float32 rounding without torch's per-call overhead; None for what it does not cover (CrossQ's batch
+    renormalisation, recurrent policies, a feature extractor with parameters)."""
+    try:
+        import torch.nn as nn
+    except ImportError:
+        return None
+    policy = getattr(model, "policy", None)
+    name = type(model).__name__
+    actor = getattr(model, "actor", None)
+    if actor is not None and isinstance(getattr(actor, "mu", None), nn.Sequential):  # TD3: the actor's own tanh
+        if getattr(actor, "features_extractor", None) is not None and list(actor.features_extractor.parameters()):
+            return None
+        steps = _layers(actor.mu)
+        clip = False
+    elif actor is not None and hasattr(actor, "latent_pi") and isinstance(getattr(actor, "mu", None), nn.Linear):
+        if list(actor.features_extractor.parameters()) or getattr(actor, "use_sde", False):
+            return None
+        steps = _layers([actor.latent_pi, actor.mu, nn.Tanh()])  # SAC, TQC: tanh of the Gaussian's mean
+        clip = False
+    elif name == "PPO" and hasattr(policy, "mlp_extractor") and hasattr(policy, "action_net"):
+        if list(policy.features_extractor.parameters()) or getattr(policy, "use_sde", False):
+            return None
+        steps = _layers([policy.mlp_extractor.policy_net, policy.action_net])
+        clip = True  # SB3 clips PPO's Gaussian mean to the action space
+    else:
+        return None
+    if steps is None:
+        return None
+
+    def act(obs: np.ndarray) -> np.ndarray:
+        h = np.asarray(obs, dtype=np.float32)
+        for kind, params in steps:
+            if kind == "linear":
+                h = h @ params[0]
+                if params[1] is not None:
+                    h += params[1]
+            elif kind == "relu":
+                np.maximum(h, 0.0, out=h)
+            else:
+                np.tanh(h, out=h)
+        return np.clip(h, -1.0, 1.0) if clip else h
+
+    return act
+
+
 class AgentPolicy:
     """An SB3 model as a ``predict(obs, state, episode_start, deterministic)`` policy on raw observations.
 
@@ -50,7 +123,11 @@ class AgentPolicy:
             VecNormalize's.
         base: the residual base policy or None; residual_scale: the correction's bound.
         action_repeat: env steps per agent action.
-        history: observations the agent sees at once (its last ``history``, at its decision steps).
+        history: observations the agent sees at once; history_stride: env steps between two of them;
+            history_encoding: ``"raw"`` or ``"diff"``; history_rate: ``"env"`` (pushed at every env step, as
+            :class:`agents.envs.AgentVecEnv` does in training) or ``"decision"`` (agents trained before it).
+
+    A recurrent model (sb3-contrib's RecurrentPPO) keeps its LSTM state here, per row, reset at episode starts.
     """
 
     def __init__(
@@ -64,11 +141,21 @@ class AgentPolicy:
         action_repeat: int = 1,
         metadata: dict[str, Any] | None = None,
         history: int = 1,
+        history_stride: int = 1,
+        history_encoding: str = "raw",
+        history_rate: str = "env",
     ) -> None:
         self.model, self.obs_rms, self.clip_obs, self.epsilon = model, obs_rms, float(clip_obs), float(epsilon)
         self.base, self.residual_scale, self.action_repeat = base, float(residual_scale), int(action_repeat)
-        self.history = int(history)
-        self._history: ObservationHistory | None = None
+        self.history, self.history_stride = int(history), int(history_stride)
+        self.history_encoding, self.history_rate = history_encoding, history_rate
+        make_history(1, 1, self.history, self.history_stride, history_encoding, history_rate)  # checks them
+        self.recurrent = type(model).__name__ == "RecurrentPPO"
+        #: NumPy inference of the model's MLP (None: through SB3's predict); the training loop's live model
+        #: changes under it, so only a loaded agent (``load``) uses it
+        self.fast: Any = None
+        self._lstm: Any = None
+        self._history: Any = None
         self.metadata = dict(metadata or {})
         self._composer: ActionComposer | None = None
         self._count = np.zeros(0, dtype=int)
@@ -96,21 +183,44 @@ class AgentPolicy:
         start = np.ones(n, dtype=bool) if episode_start is None else np.asarray(episode_start, bool).reshape(n)
         if self._composer is None or self._composer.n != n:
             self._composer = ActionComposer(n, self.base, self.residual_scale)
-            self._history = ObservationHistory(n, obs.shape[1] + self._composer.extra_obs, self.history)
+            self._history = make_history(
+                n, obs.shape[1] + self._composer.extra_obs, self.history, self.history_stride,
+                self.history_encoding, self.history_rate,
+            )  # fmt: skip
             self._count, self._held = np.zeros(n, dtype=int), np.zeros((n, 1), dtype=np.float32)
+            self._lstm = None
             start = np.ones(n, dtype=bool)
         composer = self._composer
         composer.episode_start(start)
         self._count[start] = 0
         seen = composer.observe(obs)
         act = self._count % self.action_repeat == 0  # rows whose agent acts at this env step
+        if self.history_rate == "env":
+            stacked = self._history.push(seen, starts=start)
         if act.any():
-            stacked = self._history.push(seen, rows=act, starts=start)
-            a, _ = self.model.predict(self.normalize(stacked), deterministic=deterministic)
-            self._held[act] = np.asarray(a, dtype=np.float32).reshape(n, 1)[act]
+            if self.history_rate != "env":
+                stacked = self._history.push(seen, rows=act, starts=start)
+            self._held[act] = self._act(self.normalize(stacked), act, start, deterministic)[act]
         self._count += 1
         action = composer.compose(self._held)
         return (action[0] if single else action), None
+
+    def _act(self, obs: np.ndarray, act: np.ndarray, start: np.ndarray, deterministic: bool) -> np.ndarray:
+        """The model's actions (n, 1) for the normalised stacked ``obs``; a recurrent model's state advances
+        for the rows in ``act`` only."""
+        n = obs.shape[0]
+        if self.fast is not None and deterministic:
+            return self.fast(obs).reshape(n, 1)
+        if not self.recurrent:
+            a, _ = self.model.predict(obs, deterministic=deterministic)
+            return np.asarray(a, dtype=np.float32).reshape(n, 1)
+        a, state = self.model.predict(obs, state=self._lstm, episode_start=start, deterministic=deterministic)
+        if self._lstm is None or act.all():
+            self._lstm = state
+        else:
+            keep = act[None, :, None]
+            self._lstm = tuple(np.where(keep, new, old) for new, old in zip(state, self._lstm, strict=True))
+        return np.asarray(a, dtype=np.float32).reshape(n, 1)
 
     @classmethod
     def load(cls, path: str | Path, env: Any) -> AgentPolicy:
@@ -153,10 +263,14 @@ class AgentPolicy:
             except Exception as exc:
                 raise ValueError(f"cannot read the observation statistics {folder / STATS_FILE} ({exc})") from None
         base = make_base(meta.get("residual", "none"), env)
-        return cls(
+        # agents written before the env-rate history pushed it at their decisions (no "history_rate" key)
+        policy = cls(
             model, obs_rms, clip_obs, eps, base, meta.get("residual_scale", 0.3), meta.get("action_repeat", 1), meta,
-            meta.get("history", 1),
+            meta.get("history", 1), meta.get("history_stride", 1), meta.get("history_encoding", "raw"),
+            meta.get("history_rate", "decision"),
         )  # fmt: skip
+        policy.fast = numpy_actor(model)
+        return policy
 
 
 class AgentFolder:
@@ -173,20 +287,25 @@ class AgentFolder:
         return AgentPolicy.load(self.path, env)
 
 
-ALGORITHMS = ("sac", "td3", "ppo", "tqc")
+ALGORITHMS = ("sac", "td3", "ppo", "tqc", "crossq", "recurrentppo")
+#: the algorithms sb3-contrib provides (the rest are Stable-Baselines3's)
+CONTRIB = {"tqc": "TQC", "crossq": "CrossQ", "recurrentppo": "RecurrentPPO"}
 
 
 def algorithm(name: str) -> Any:
-    """The SB3 (or sb3-contrib, for TQC) algorithm class for ``name`` (case-insensitive)."""
+    """The SB3 (or sb3-contrib: TQC, CrossQ, RecurrentPPO) algorithm class for ``name`` (case-insensitive)."""
     key = str(name).lower()
     if key not in ALGORITHMS:
         raise ValueError(f"unknown algorithm {name!r}; accepted: {', '.join(ALGORITHMS)}")
-    if key == "tqc":
+    if key in CONTRIB:
         try:
-            from sb3_contrib import TQC
+            import sb3_contrib
         except ImportError:
-            raise ValueError("algorithm 'tqc' needs sb3-contrib: pip install sb3-contrib") from None
-        return TQC
+            raise ValueError(f"algorithm {key!r} needs sb3-contrib: pip install sb3-contrib") from None
+        cls = getattr(sb3_contrib, CONTRIB[key], None)
+        if cls is None:
+            raise ValueError(f"algorithm {key!r} needs a newer sb3-contrib (has {sb3_contrib.__version__})")
+        return cls
     import stable_baselines3 as sb3
 
     return getattr(sb3, key.upper())

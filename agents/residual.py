@@ -11,9 +11,9 @@ was trained:
 * **action repeat** ``k``: the agent acts every ``k`` env steps and its action (the residual correction) is
   held in between; the base policy still acts at every step (at the env's ``ts``).
 
-:class:`ObservationHistory` gives the agent its last ``h`` observations (at its own decision steps), for
-the coil lag that one observation does not show: SB3's ``VecFrameStack`` (rl-zoo3's ``frame_stack``),
-shared by training and evaluation the same way.
+:func:`make_history` gives the agent its last ``h`` observations, ``stride`` env steps apart, pushed at every
+env step (:class:`mr_env.observation.HistoryBuffer`), for the force dynamics behind G(s) and the coil lag that
+one observation does not show; training and evaluation stack them the same way.
 """
 
 from __future__ import annotations
@@ -84,33 +84,18 @@ class ActionComposer:
         return np.clip(self.base_action + self.scale * np.clip(a, -1.0, 1.0), -1.0, 1.0)
 
 
-class ObservationHistory:
-    """The agent's last ``length`` observations per row, oldest first, flattened to (n, length · dim): SB3's
-    ``VecFrameStack`` semantics (zeros before an episode's first observation).
+#: where an agent's observation history is pushed: every env step (``"env"``) or at its decisions only
+#: (``"decision"``, with zeros before the episode: SB3's ``VecFrameStack``, the agents trained before the env-rate
+#: history existed)
+HISTORY_RATES = ("env", "decision")
 
-    Args:
-        n: batch size; dim: entries per observation; length: observations kept (1: just the latest).
-    """
 
-    def __init__(self, n: int, dim: int, length: int = 1) -> None:
-        if isinstance(length, bool) or int(length) != length or length < 1:
-            raise ValueError(f"observation history length must be a positive integer, got {length!r}")
-        self.n, self.dim, self.length = int(n), int(dim), int(length)
-        self.buffer = np.zeros((self.n, self.length * self.dim), dtype=np.float32)
+def make_history(n: int, dim: int, length: int = 1, stride: int = 1, encoding: str = "raw", rate: str = "env"):
+    """The agent's :class:`mr_env.observation.HistoryBuffer` for ``n`` rows of ``dim`` entries."""
+    from mr_env.observation import HistoryBuffer
 
-    def push(self, obs: np.ndarray, rows: np.ndarray | None = None, starts: np.ndarray | None = None) -> np.ndarray:
-        """Append ``obs`` (n, dim) for ``rows`` (bool (n,), default all); rows in ``starts`` begin an episode,
-        their history is cleared first. Returns the stacked observations (n, length · dim), a live buffer."""
-        b, d = self.buffer, self.dim
-        rows = np.ones(self.n, dtype=bool) if rows is None else np.asarray(rows, dtype=bool)
-        if starts is not None:
-            b[np.asarray(starts, dtype=bool) & rows] = 0.0
-        if self.length > 1:
-            b[rows, :-d] = b[rows, d:]  # (fancy indexing copies the right-hand side first)
-        b[rows, -d:] = np.asarray(obs, dtype=np.float32)[rows]
-        return b
-
-    def terminal(self, i: int, obs: np.ndarray) -> np.ndarray:
-        """Row ``i``'s stack as it would be with ``obs`` (dim,) appended, without changing it (SB3's
-        ``terminal_observation``)."""
-        return np.concatenate([self.buffer[i, self.dim :], np.asarray(obs, dtype=np.float32)])
+    if rate not in HISTORY_RATES:
+        raise ValueError(f"history rate must be one of {HISTORY_RATES}, got {rate!r}")
+    if rate == "decision" and (stride != 1 or encoding != "raw"):
+        raise ValueError("a history at the agent's decision steps (legacy agents) has stride 1 and raw encoding")
+    return HistoryBuffer(n, dim, length, stride, encoding, pad="first" if rate == "env" else "zeros")

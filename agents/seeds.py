@@ -4,6 +4,7 @@ Train the seeds (``mrdamper train ... --seed S --out runs/sac-sS``), evaluate th
 
     mrdamper evaluate --policies cascade,sac --agent sac-s1=runs/sac-s1 --agent sac-s2=runs/sac-s2 --out results/seeds
     python -m agents.seeds results/seeds/results.json --group sac=sac,sac-s1,sac-s2
+    python -m agents.seeds run1/results.json run2/results.json --group ...   # seeds evaluated in separate runs
 
 For every scenario it prints (Markdown) the reference policy's RMSE, each group's RMSE as mean ± std over
 its members (the sample standard deviation, ddof = 1) and the ratio of the mean to the reference's; a
@@ -30,9 +31,14 @@ def parse_group(text: str) -> tuple[str, list[str]]:
 
 
 def seed_table(
-    results: Sequence[dict[str, Any]], groups: dict[str, list[str]], reference: str = "cascade", metric: str = "rmse"
+    results: Sequence[dict[str, Any]],
+    groups: dict[str, list[str]],
+    reference: str = "cascade",
+    metric: str = "rmse",
+    also: Sequence[str] = (),
 ) -> list[dict[str, Any]]:
-    """One row per scenario: the reference's ``metric`` and, per group, mean, std and n over its members.
+    """One row per scenario: the reference's ``metric``, the policies ``also`` (columns beside it) and, per group,
+    mean, std and n over its members.
 
     ``results`` are the rows of a ``mrdamper evaluate`` results.json; a group member missing from a scenario
     is a ``ValueError`` (the statistics would silently cover fewer seeds)."""
@@ -44,6 +50,10 @@ def seed_table(
         if reference not in values:
             raise ValueError(f"scenario {scenario}: no {reference!r} row (evaluate it with --policies {reference},...)")
         out: dict[str, Any] = {"scenario": scenario, reference: values[reference]}
+        for name in also:
+            if name not in values:
+                raise ValueError(f"scenario {scenario}: no {name!r} row")
+            out[name] = values[name]
         for name, members in groups.items():
             missing = [m for m in members if m not in values]
             if missing:
@@ -60,13 +70,17 @@ def seed_table(
     return table
 
 
-def markdown(table: list[dict[str, Any]], groups: Sequence[str], reference: str, metric: str) -> str:
-    head = f"| scenario | {reference} {metric} (N) | " + " | ".join(
-        f"{g} (mean ± std, n) | ÷ {reference}" for g in groups
+def markdown(
+    table: list[dict[str, Any]], groups: Sequence[str], reference: str, metric: str, also: Sequence[str] = ()
+) -> str:
+    head = (
+        f"| scenario | {reference} {metric} (N) | "
+        + "".join(f"{a} | " for a in also)
+        + " | ".join(f"{g} (mean ± std, n) | ÷ {reference}" for g in groups)
     )
-    lines = [head + " |", "|" + "---|" * (2 + 2 * len(groups))]
+    lines = [head + " |", "|" + "---|" * (2 + len(also) + 2 * len(groups))]
     for row in table:
-        cells = [row["scenario"], f"{row[reference]:.1f}"]
+        cells = [row["scenario"], f"{row[reference]:.1f}", *(f"{row[a]:.1f}" for a in also)]
         for g in groups:
             s = row[g]
             cells += [f"{s['mean']:.1f} ± {s['std']:.1f} ({s['n']})", f"{s['ratio']:.2f}"]
@@ -78,28 +92,42 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog="python -m agents.seeds", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    parser.add_argument("results", type=Path, help="a mrdamper evaluate results.json")
+    parser.add_argument(
+        "results", type=Path, nargs="+", help="mrdamper evaluate results.json files (runs of the same scenarios)"
+    )
     parser.add_argument(
         "--group", type=parse_group, action="append", required=True, help="NAME=POLICY,POLICY,... (repeatable)"
     )
     parser.add_argument("--reference", default="cascade", help="the policy to compare with (default cascade)")
     parser.add_argument("--metric", default="rmse", help="a results.json metric (default rmse)")
+    parser.add_argument("--also", default="", help="comma-separated policies shown beside the reference (e.g. pid)")
     parser.add_argument("--json", type=Path, help="also write the table to this JSON file")
     args = parser.parse_args(argv)
-    try:
-        data = json.loads(args.results.read_text())
-        results = data["results"]
-    except (OSError, ValueError, KeyError, TypeError) as exc:
-        raise SystemExit(f"{args.results}: not a mrdamper evaluate results.json ({exc})") from None
+    results: list[dict[str, Any]] = []
+    seen: dict[tuple[str, str], Path] = {}
+    for path in args.results:
+        try:
+            rows = json.loads(path.read_text())["results"]
+            keys = [(r["scenario"], r["policy"]) for r in rows]
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            raise SystemExit(f"{path}: not a mrdamper evaluate results.json ({exc})") from None
+        for key in keys:
+            if key in seen:
+                raise SystemExit(f"{path}: {key[1]} on {key[0]} is also in {seen[key]}")
+            seen[key] = path
+        results += rows
     groups = dict(args.group)
     try:
-        table = seed_table(results, groups, args.reference, args.metric)
+        also = [a for a in args.also.split(",") if a]
+        table = seed_table(results, groups, args.reference, args.metric, also)
     except (ValueError, KeyError) as exc:
-        raise SystemExit(f"{args.results}: {exc}") from None
-    print(markdown(table, list(groups), args.reference, args.metric))
+        raise SystemExit(f"{', '.join(map(str, args.results))}: {exc}") from None
+    print(markdown(table, list(groups), args.reference, args.metric, also))
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps({"source": str(args.results), "groups": groups, "table": table}, indent=1))
+        args.json.write_text(
+            json.dumps({"source": [str(p) for p in args.results], "groups": groups, "table": table}, indent=1)
+        )
         print(f"wrote {args.json}")
     return 0
 

@@ -37,12 +37,15 @@ from typing import Any
 import numpy as np
 
 from agents.policy import ALGORITHMS, META_FILE, MODEL_FILE, STATS_FILE, AgentPolicy, algorithm
+from agents.pretrain import EXPERTS
 from agents.residual import DEFAULT_RESIDUAL_SCALE, RESIDUAL_BASES
+from agents.reward import REWARD_KINDS, RewardTransform
+from mr_env.observation import ENCODINGS
 
 ENV_ID = "MRDamperForceTracking-v0"
 HYPERPARAMS = Path(__file__).resolve().parent / "hyperparams"
 #: rl-zoo3 keys the trainer reads itself (the rest go to the algorithm)
-ZOO_KEYS = ("n_timesteps", "policy", "n_envs", "normalize", "policy_kwargs", "frame_stack")
+ZOO_KEYS = ("n_timesteps", "policy", "n_envs", "normalize", "policy_kwargs", "frame_stack", "noise_type", "noise_std")
 #: rl-zoo3 keys the trainer does not support
 UNSUPPORTED_ZOO_KEYS = ("env_wrapper", "vec_env_wrapper", "callback", "n_eval_envs")
 #: the periodic evaluation's scenario (reachable reference: the RMSE is the controller's), on the training plant
@@ -91,6 +94,13 @@ def split_hyperparams(cls: Any, hp: dict[str, Any]) -> tuple[dict[str, Any], dic
         )
     if "policy_kwargs" in ours:
         algo_kwargs["policy_kwargs"] = _literal(ours["policy_kwargs"], "policy_kwargs")
+    if "noise_type" in ours:  # rl-zoo3's action noise of the off-policy algorithms
+        if ours["noise_type"] != "normal" or "action_noise" not in accepted:
+            raise ValueError(f"noise_type {ours['noise_type']!r}: only 'normal' for an off-policy algorithm")
+        from stable_baselines3.common.noise import NormalActionNoise
+
+        sigma = float(ours.get("noise_std", 0.1))
+        algo_kwargs["action_noise"] = NormalActionNoise(np.zeros(1), np.full(1, sigma))
     return ours, algo_kwargs
 
 
@@ -130,14 +140,15 @@ def evaluate_agent(policy: AgentPolicy, seeds: int, env_kwargs: dict[str, Any]) 
     return {k: float(np.mean([r[k] for r in rows])) for k in ("rmse", "return")}
 
 
-def live_policy(model: Any, env: Any, residual_scale: float, action_repeat: int, history: int = 1) -> AgentPolicy:
-    """The model being trained as an :class:`AgentPolicy` (its present VecNormalize statistics and base)."""
+def live_policy(model: Any, env: Any, residual_scale: float, action_repeat: int) -> AgentPolicy:
+    """The model being trained as an :class:`AgentPolicy` (its present VecNormalize statistics, base, history)."""
     stats = _stats(env) or {"obs_rms": None, "clip_obs": 10.0, "epsilon": 1e-8}
     agent_env = getattr(env, "venv", env) if stats["obs_rms"] is not None else env
-    base = agent_env.composer.base
+    h = agent_env.history
     return AgentPolicy(
-        model, stats["obs_rms"], stats["clip_obs"], stats["epsilon"], base, residual_scale, action_repeat,
-        history=history,
+        model, stats["obs_rms"], stats["clip_obs"], stats["epsilon"], agent_env.composer.base, residual_scale,
+        action_repeat, history=h.length, history_stride=h.stride, history_encoding=h.encoding,
+        history_rate="env" if agent_env.env_rate else "decision",
     )  # fmt: skip
 
 
@@ -198,11 +209,18 @@ def train(
         args.residual, args.residual_scale = previous["residual"], previous["residual_scale"]
         args.action_repeat, args.env_kwargs = previous["action_repeat"], previous["env_kwargs"]
         args.history = previous.get("history", 1)
+        args.history_stride = previous.get("history_stride", 1)
+        args.history_encoding = previous.get("history_encoding", "raw")
+        args.reward = previous.get("reward", {}).get("kind", "env")
+        args.reward_error_scale = previous.get("reward", {}).get("error_scale_N", 10.0)
+        args.pretrain = "none"  # the demonstrations are not kept: a resumed run fine-tunes without the BC term
+        if previous.get("history_rate", "decision") != "env":
+            raise ValueError(f"--resume: {args.out} was trained before the env-rate history; train it anew")
     hp = {**load_hyperparams(args.algo, args.config), **(overrides or {})}
     ours, algo_kwargs = split_hyperparams(cls, hp)
     history = args.history if getattr(args, "history", None) is not None else int(ours.get("frame_stack", 1))
     n_envs = args.n_envs or int(ours.get("n_envs", 8))
-    timesteps = args.timesteps or int(float(ours.get("n_timesteps", 1e5)))
+    timesteps = args.timesteps if args.timesteps is not None else int(float(ours.get("n_timesteps", 1e5)))
     # --env-kwargs: one configuration (a JSON object), or a mix of them (a list) sharing the rows
     mix = [dict(c) for c in args.env_kwargs] if isinstance(args.env_kwargs, list) else None
     env_kwargs: Any = [training_env_kwargs(**c) for c in mix] if mix else training_env_kwargs(**args.env_kwargs)
@@ -210,9 +228,17 @@ def train(
     eval_kwargs = {**EVAL_ENV_KWARGS, "plant": first["plant"]}
     if "current_max" in first:
         eval_kwargs["current_max"] = first["current_max"]
+    reward = RewardTransform(getattr(args, "reward", "env"), getattr(args, "reward_error_scale", 10.0))
+    pretraining = getattr(args, "pretrain", "none")
+    if pretraining != "none" and args.residual != "none":
+        raise ValueError("--pretrain is for pure agents: a residual agent starts as its base already")
+    history_kw = {
+        "history_stride": getattr(args, "history_stride", 1),
+        "history_encoding": getattr(args, "history_encoding", "raw"),
+    }
     env = make_training_env(
-        n_envs, args.seed, args.residual, args.action_repeat, args.residual_scale, history, mix=mix,
-        **({} if mix else env_kwargs),
+        n_envs, args.seed, args.residual, args.action_repeat, args.residual_scale, history, mix=mix, reward=reward,
+        **history_kw, **({} if mix else env_kwargs),
     )  # fmt: skip
     ts = env.ts
     if args.horizon is not None:
@@ -237,11 +263,52 @@ def train(
             tb = str(out / "tb")
         except ImportError:
             pass
+        if pretraining != "none" and args.algo == "td3":
+            from agents.pretrain import td3_bc_class
+
+            cls = td3_bc_class()  # saves and loads as TD3
+        if pretraining != "none" and not isinstance(env, VecNormalize):  # the demonstrations' statistics go here
+            env = VecNormalize(env, norm_obs=True, norm_reward=False)
         policy = ours.get("policy", "MlpPolicy")
         model = cls(policy, env, seed=args.seed, device="cpu", verbose=0, tensorboard_log=tb, **algo_kwargs)
         if args.residual != "none":
             zero_output_layer(model)
     out.mkdir(parents=True, exist_ok=True)
+    callbacks: list[Any] = []
+    settings = None
+    if pretraining != "none":
+        from agents.pretrain import PretrainSettings, make_callback, pretrain
+
+        settings = PretrainSettings(
+            expert=pretraining, iterations=args.pretrain_iterations, samples=args.pretrain_samples,
+            epochs=args.pretrain_epochs,
+        )  # fmt: skip
+        demo_env = make_training_env(
+            n_envs, args.seed + 100_003, "none", args.action_repeat, history=history, mix=mix, expert=pretraining,
+            **history_kw, **({} if mix else env_kwargs),
+        )  # fmt: skip
+
+        def closed_loop(norm: Any) -> float:
+            env.obs_rms.mean, env.obs_rms.var = norm.mean, norm.var
+            return evaluate_agent(live_policy(model, env, args.residual_scale, args.action_repeat), 2, eval_kwargs)[
+                "rmse"
+            ]
+
+        tic = time.time()
+        norm, demo_x, demo_y = pretrain(model, demo_env, settings, args.seed, closed_loop, args.progress)
+        demo_env.close()
+        pretrain_time = time.time() - tic
+        # the network was fitted to the demonstrations' statistics: keep them (and no running reward scale)
+        env.obs_rms.mean, env.obs_rms.var, env.obs_rms.count = norm.mean, norm.var, float(len(demo_x))
+        env.training = False
+        if hasattr(model, "set_demonstrations"):  # TD3+BC: the BC term inside the actor loss
+            model.set_demonstrations(
+                demo_x, demo_y, norm, args.td3bc_alpha, args.critic_warmup, args.bc_weight, args.bc_anneal
+            )
+        else:
+            callbacks.append(
+                make_callback(model, demo_x, demo_y, norm, args.critic_warmup, args.bc_weight, args.bc_anneal)
+            )
     argv = getattr(args, "_argv", None) or sys.argv[1:]
     command = "mrdamper " + " ".join(shlex.quote(a) for a in argv) if argv[:1] == ["train"] else "mrdamper train"
     meta = {
@@ -255,6 +322,10 @@ def train(
         "residual_scale": args.residual_scale,
         "action_repeat": args.action_repeat,
         "history": history,
+        "history_stride": history_kw["history_stride"],
+        "history_encoding": history_kw["history_encoding"],
+        "history_rate": "env",
+        "reward": reward.describe(),
         "ts": ts,
         "env_kwargs": env_kwargs,
         "env_observation_shape": [8],
@@ -276,10 +347,14 @@ def train(
                     self.rows = [{k: float(v) for k, v in r.items()} for r in csv.DictReader(f)]
             self._next = 0
 
+        def _on_training_start(self) -> None:
+            self.num_timesteps = self.model.num_timesteps
+            self._on_step()  # the starting point of the curve (after pretraining, or where a resumed run stood)
+
         def _on_step(self) -> bool:
             if self.num_timesteps >= self._next:
                 self._next = self.num_timesteps + args.eval_freq
-                policy = live_policy(self.model, env, args.residual_scale, args.action_repeat, history)
+                policy = live_policy(self.model, env, args.residual_scale, args.action_repeat)
                 m = evaluate_agent(policy, args.eval_seeds, eval_kwargs)
                 self.logger.record("eval/rmse_N", m["rmse"])
                 self.logger.record("eval/return", m["return"])
@@ -293,16 +368,24 @@ def train(
             return True
 
     checkpoints = CheckpointCallback(max(args.checkpoint_freq // n_envs, 1), str(out / "checkpoints"), "agent")
+    if settings is not None:
+        meta["pretraining"] = {
+            **settings.describe(), "wall_time_s": round(pretrain_time, 1), "critic_warmup": args.critic_warmup,
+            "bc_weight": args.bc_weight, "bc_anneal": args.bc_anneal,
+            **({"td3bc_alpha": args.td3bc_alpha} if args.algo == "td3" else {}),
+        }  # fmt: skip
     tic = time.time()
-    model.learn(
+    model.learn(  # timesteps 0 (pretraining only): the periodic evaluation's first row
         timesteps,
-        callback=CallbackList([Evaluation(), checkpoints]),
+        callback=CallbackList([Evaluation(), checkpoints, *callbacks]),
         progress_bar=args.progress,
         reset_num_timesteps=not args.resume,
     )
     meta["timesteps"] = int(model.num_timesteps)
-    meta["wall_time_s"] = round(time.time() - tic + float(previous.get("wall_time_s", 0.0)), 1)
-    model.save(out / MODEL_FILE)
+    meta["wall_time_s"] = round(
+        time.time() - tic + float(previous.get("wall_time_s", 0.0)) + (pretrain_time if settings else 0.0), 1
+    )
+    model.save(out / MODEL_FILE, exclude=["demo_x", "demo_y"])  # TD3+BC's demonstrations stay out of the zip
     if _stats(env) is not None:
         env.save(str(out / STATS_FILE))
     (out / META_FILE).write_text(json.dumps(meta, indent=1) + "\n")
@@ -321,7 +404,12 @@ def train(
 
 # ---- CLI -----------------------------------------------------------------------------------------
 def _env_kwargs(text: str) -> dict[str, Any] | list[dict[str, Any]]:
-    """A JSON object (one configuration) or a non-empty list of them (a mix sharing the rows)."""
+    """A JSON object (one configuration), a non-empty list of them (a mix sharing the rows) or the name of a
+    mix in :data:`agents.envs.TRAINING_MIXES`."""
+    from agents.envs import TRAINING_MIXES
+
+    if text in TRAINING_MIXES:
+        return [dict(c) for c in TRAINING_MIXES[text]]
     try:
         value = json.loads(text)
     except ValueError as exc:
@@ -360,10 +448,46 @@ def add_training_arguments(parser: argparse.ArgumentParser) -> None:
         "--history", type=int, help="observations the agent sees at once (default: the YAML's frame_stack, or 1)"
     )
     parser.add_argument(
+        "--history-stride", type=int, default=1, help="env steps between two observations of the history (default 1)"
+    )
+    parser.add_argument(
+        "--history-encoding",
+        choices=ENCODINGS,
+        default="raw",
+        help="'raw' observations, or 'diff': the newest and the differences between successive ones",
+    )
+    parser.add_argument(
+        "--reward",
+        choices=REWARD_KINDS,
+        default="env",
+        help="training reward transform (agents.reward): the env's, 'scale' -(e/e0)^2, 'log' -log(1+(e/e0)^2)",
+    )
+    parser.add_argument("--reward-error-scale", type=float, default=10.0, help="e0 of --reward, in N (default 10)")
+    parser.add_argument(
+        "--pretrain",
+        choices=("none", *EXPERTS),
+        default="none",
+        help="behaviour cloning + DAgger on this expert's labels before RL (agents.pretrain)",
+    )
+    parser.add_argument("--pretrain-iterations", type=int, default=4, help="DAgger rounds after the first fit")
+    parser.add_argument("--pretrain-samples", type=int, default=300_000, help="agent decisions collected per round")
+    parser.add_argument("--pretrain-epochs", type=int, default=2, help="passes over the aggregate per round")
+    parser.add_argument(
+        "--critic-warmup", type=int, default=0, help="steps of fine-tuning with the pretrained actor frozen"
+    )
+    parser.add_argument("--bc-weight", type=float, default=1.0, help="weight of the BC term in fine-tuning")
+    parser.add_argument(
+        "--bc-anneal", type=int, default=0, help="steps after the warm-up over which it anneals to 0 (0: constant)"
+    )
+    parser.add_argument(
+        "--td3bc-alpha", type=float, default=2.5, help="TD3+BC's α: the Q term's weight against the BC term's"
+    )
+    parser.add_argument(
         "--env-kwargs",
         type=_env_kwargs,
         default={},
-        help="JSON overrides of the training env; a list of objects is a mix sharing the rows",
+        help="JSON overrides of the training env; a list of objects is a mix sharing the rows; or a named mix: "
+        "coverage (both plants, reachable and the paper's sine references), rig-mismatch (rigs, perturbed rigs)",
     )
     parser.add_argument("--eval-freq", type=int, default=20000, help="agent steps between evaluations")
     parser.add_argument("--eval-seeds", type=int, default=2, help="episodes per evaluation (fixed seeds)")
@@ -378,10 +502,19 @@ def add_training_arguments(parser: argparse.ArgumentParser) -> None:
 
 def check_training_arguments(args: argparse.Namespace) -> None:
     """``SystemExit`` with a clear message for out-of-range settings."""
-    for name in ("timesteps", "n_envs", "eval_seeds", "history", "threads"):
+    for name in ("timesteps", "n_envs", "eval_seeds", "history", "threads", "history_stride"):
         value = getattr(args, name)
-        if value is not None and value < 1:
+        least = 0 if name == "timesteps" and args.pretrain != "none" else 1  # pretraining alone: 0 RL steps
+        if value is not None and value < least:
+            raise SystemExit(f"--{name.replace('_', '-')} must be at least {least}")
+    for name in ("pretrain_iterations", "critic_warmup", "bc_anneal"):
+        if getattr(args, name) < 0:
+            raise SystemExit(f"--{name.replace('_', '-')} must be at least 0")
+    for name in ("pretrain_samples", "pretrain_epochs"):
+        if getattr(args, name) < 1:
             raise SystemExit(f"--{name.replace('_', '-')} must be at least 1")
+    if not (args.bc_weight >= 0 and math.isfinite(args.bc_weight)):
+        raise SystemExit("--bc-weight must be a finite number >= 0")
     if args.horizon is not None and not args.horizon > 0:
         raise SystemExit("--horizon must be a positive number of seconds")
 

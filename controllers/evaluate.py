@@ -44,6 +44,10 @@ EXCITATIONS = {
     "sine-0.524": ("sine", {"v_max": 0.524}),
     "road": ("road", {}),
 }
+#: plants by evaluation name beyond the registered ones: the rig with its Bouc–Wen parameters perturbed by
+#: independent factors in [0.7, 1.3], drawn per episode (seed s: one perturbed rig), a model mismatch the
+#: identified model was not fitted to
+PLANT_VARIANTS = {"rig-perturbed": ("rig", {"perturbation": 0.3})}
 DEFAULTS = {
     "plants": "hammerstein,rig",
     "references": "sine,reachable",
@@ -70,8 +74,10 @@ class Scenario:
 
     def env_kwargs(self, duration: float) -> dict[str, Any]:
         exc, exc_kwargs = EXCITATIONS[self.excitation]
+        plant, plant_kwargs = PLANT_VARIANTS.get(self.plant, (self.plant, {}))
         return {
-            "plant": self.plant,
+            "plant": plant,
+            **({"plant_kwargs": plant_kwargs} if plant_kwargs else {}),
             "reference": self.reference,
             "excitation": exc,
             "excitation_kwargs": exc_kwargs,
@@ -380,9 +386,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--plants",
-        type=_list("plant", [p for p in plant_names() if p != "linear"]),
+        type=_list("plant", [p for p in plant_names() if p != "linear"] + list(PLANT_VARIANTS)),
         default=DEFAULTS["plants"].split(","),
-        help=f"(default: {DEFAULTS['plants']})",
+        help=f"(default: {DEFAULTS['plants']}; also rig-perturbed: the rig, Bouc–Wen parameters ×[0.7, 1.3] per seed)",
     )
     parser.add_argument(
         "--references",

@@ -253,6 +253,11 @@ class MRDamperForceTrackingEnv(PlantActionMap, gym.Env):
 
     The observation returned by ``step`` holds the values at the end of the sample, t_{k+1}.
 
+    For learning controllers, which cannot see the force's dynamics behind G(s) in one observation,
+    :class:`mr_env.observation.HistoryObservation` (``length``, ``stride``, ``encoding="raw" | "diff"``) gives the
+    last ``length`` observations ``stride`` samples apart — all of it measurable on a rig (load cell,
+    displacement sensor, the commands sent); the differences of F are a causal force-rate estimate.
+
     ## Rewards
 
     The same tracking penalty for every controller, on the true (noise-free) force and the feasible
@@ -284,7 +289,13 @@ class MRDamperForceTrackingEnv(PlantActionMap, gym.Env):
 
     * ``plant``: ``"hammerstein" | "rig" | "linear"`` or a :class:`~mr_env.plants.base.Plant` instance;
       ``plant_kwargs`` go to a named plant (e.g. ``model="path/forward.json"`` for ``"hammerstein"``,
-      ``action_range=(-5000, 5000)`` N for ``"linear"``).
+      ``action_range=(-5000, 5000)`` N for ``"linear"``). For ``"rig"``, ``perturbation=p`` (dimensionless,
+      in [0, 0.9), default 0) multiplies each Bouc–Wen parameter (α, c0, c1 coefficients, k0, k1 in N/m,
+      β, γ, A, η in s⁻¹; not n, x0) by its own factor uniform in [1 - p, 1 + p], drawn per damper at every
+      reset from ``np_random`` (same seed, same rig; the band uses the perturbed rig; the factors:
+      ``env.unwrapped.episode.param_factors``), before ``plant_variation``; with ``perturbation_seed=k``
+      (int) the factors are drawn once from ``np.random.default_rng(k)``: one fixed perturbed rig
+      (:class:`~mr_env.plants.rig_plant.RigPlant`).
     * ``current_max``: I_max in A, in (0, 2] (default 1 A, the continuous rating; 2 A is the intermittent one).
     * ``reference``: ``"sine" | "step" | "composite" | "triangle" | "constant" | "multisine" |
       "random_multisine" | "random_steps" | "reachable"``, an instance or a function of t; ``reference_kwargs``.

@@ -5,7 +5,12 @@ grid, so a step only indexes arrays. The single env (a batch of one) and the vec
 ``num_envs``) share this code, which is what makes row ``i`` of a vector env seeded ``s + i`` identical
 to a single env seeded ``s + i``: each row draws from its own generator in the same order —
 
-    reference.reset(rng), disturbance.reset(rng), excitation.reset(rng), plant variation, load-cell noise.
+    reference.reset(rng), disturbance.reset(rng), excitation.reset(rng), plant variation, load-cell noise,
+    the plant's parameter factors (a plant with ``n_param_factors`` > 0: ``plant="rig"`` with a perturbation).
+
+A plant that sets ``n_param_factors`` > 0 and offers ``draw_param_factors(rng)`` gets its factors drawn per
+row and episode, appended to the plant scales (``(n, 2 + n_param_factors)``) that both its ``reset`` and its
+``response`` (the band, reachable references) receive: the band is the band of the plant actually stepped.
 
 Feasible references
 -------------------
@@ -165,9 +170,17 @@ class EpisodeSignals:
         self._shared: dict[int, tuple[np.ndarray, ...]] = {}
         fixed = [not getattr(c, "random", True) for c in (reference, disturbance, excitation)]
         ref_fixed, delta_fixed, motion_fixed = fixed[0] and not self.reachable, fixed[1], fixed[2]
+        #: plant parameter factors drawn per row and episode (``plant.draw_param_factors``), (n, n_factors)
+        self.n_factors = int(getattr(plant, "n_param_factors", 0) or 0)
+        self.param_factors = np.ones((n, self.n_factors))
         #: the band is the same for every row and episode: deterministic motion and δ, no random variation
         self.band_shared = (
-            self.has_band and motion_fixed and delta_fixed and not variation.is_random and not self.reachable
+            self.has_band
+            and motion_fixed
+            and delta_fixed
+            and not variation.is_random
+            and not self.n_factors
+            and not self.reachable
         )
         shared = set() if force_noise_std else {"noise"}
         if motion_fixed:
@@ -252,6 +265,8 @@ class EpisodeSignals:
                 self.scales[r] = self.variation.draw(rng)
             if noise is not None:
                 noise[j] = self.force_noise_std * rng.standard_normal(self.t.size)
+            if self.n_factors:
+                self.param_factors[r] = self.plant.draw_param_factors(rng)
         if noise is not None:
             self._put("noise", sel, noise)
         if self.reachable:
@@ -283,7 +298,10 @@ class EpisodeSignals:
 
     @property
     def plant_scales(self) -> np.ndarray | None:
-        """Scales to hand the plant at reset, or None for the nominal plant."""
+        """Scales to hand the plant at reset (n, 2) — with the parameter factors appended, (n, 2 + n_factors)
+        — or None for the nominal plant."""
+        if self.n_factors:
+            return np.concatenate([self.scales, self.param_factors], axis=1)
         return None if self.variation.is_identity else self.scales
 
     def _bound(self, rows: np.ndarray, sel: Any) -> None:
@@ -342,7 +360,8 @@ class EpisodeSignals:
         x, v, delta = (self._get(k, idx) for k in ("x", "v", "delta"))
         x, v, delta = (np.broadcast_to(a[:, None] if a.ndim == 1 else a.T, (self.t.size, m)) for a in (x, v, delta))
         delta = delta[:T]
-        scales = None if self.variation.is_identity else self.scales[idx]
+        plant_scales = self.plant_scales
+        scales = None if plant_scales is None else plant_scales[idx]
         if self.has_memory:
             # rows that share a deterministic motion share the memory: one column, broadcast
             coef = (

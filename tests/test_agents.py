@@ -13,11 +13,13 @@ import pytest
 import mr_env  # noqa: F401  (registers the env)
 from agents.envs import make_training_env, training_env_kwargs
 from agents.policy import AgentPolicy
+from agents.residual import make_base
 from agents.train import load_hyperparams, split_hyperparams
 from controllers.cascade import CascadePolicy
 from mr_env.cli import main
 
 ENV_ID = "MRDamperForceTracking-v0"
+KW = {"duration": 0.005, "reference": "reachable", "excitation": "road"}
 TINY = ["--n-envs", "2", "--env-kwargs", '{"duration": 0.05}', "--eval-freq", "256", "--eval-seeds", "1"]
 
 
@@ -97,22 +99,22 @@ def test_untrained_residual_agent_is_its_base(tmp_path):
 def test_observation_history_is_vecframestack():
     """Oldest first, zeros before the episode's first observation, cleared per row at an episode start,
     pushed only for the rows given; the terminal stack leaves the buffer alone."""
-    from agents.residual import ObservationHistory
+    from agents.residual import make_history
 
-    h = ObservationHistory(2, 3, 3)
+    h = make_history(2, 3, 3, rate="decision")
     obs = lambda v: np.full((2, 3), v, dtype=np.float32)  # noqa: E731
     np.testing.assert_array_equal(h.push(obs(1.0), starts=np.ones(2, bool))[0], [0, 0, 0, 0, 0, 0, 1, 1, 1])
     h.push(obs(2.0))
     h.push(obs(3.0), rows=np.array([True, False]))
-    np.testing.assert_array_equal(h.buffer[0], [1, 1, 1, 2, 2, 2, 3, 3, 3])
-    np.testing.assert_array_equal(h.buffer[1], [0, 0, 0, 1, 1, 1, 2, 2, 2])
+    np.testing.assert_array_equal(h.out[0], [1, 1, 1, 2, 2, 2, 3, 3, 3])
+    np.testing.assert_array_equal(h.out[1], [0, 0, 0, 1, 1, 1, 2, 2, 2])
     np.testing.assert_array_equal(h.terminal(0, np.full(3, 4.0)), [2, 2, 2, 3, 3, 3, 4, 4, 4])
-    np.testing.assert_array_equal(h.buffer[0], [1, 1, 1, 2, 2, 2, 3, 3, 3])
+    np.testing.assert_array_equal(h.out[0], [1, 1, 1, 2, 2, 2, 3, 3, 3])
     h.push(obs(5.0), starts=np.array([False, True]))
-    np.testing.assert_array_equal(h.buffer[1], [0, 0, 0, 0, 0, 0, 5, 5, 5])
-    np.testing.assert_array_equal(h.buffer[0], [2, 2, 2, 3, 3, 3, 5, 5, 5])
+    np.testing.assert_array_equal(h.out[1], [0, 0, 0, 0, 0, 0, 5, 5, 5])
+    np.testing.assert_array_equal(h.out[0], [2, 2, 2, 3, 3, 3, 5, 5, 5])
     with pytest.raises(ValueError, match="positive integer"):
-        ObservationHistory(2, 3, 0)
+        make_history(2, 3, 0)
 
 
 class _Recorder:
@@ -126,33 +128,40 @@ class _Recorder:
         return np.full((obs.shape[0], 1), 0.25, dtype=np.float32), None
 
 
-@pytest.mark.parametrize("residual", ["none", "cascade"])
-def test_agent_sees_the_same_history_in_training_and_evaluation(residual):
-    """AgentVecEnv (training) and AgentPolicy (evaluation) show the agent the same stacked observations,
-    across the action repeat and an episode boundary."""
-    kw = dict(duration=0.005, reference="reachable", excitation="road")
-    env = make_training_env(1, 7, residual=residual, action_repeat=5, history=3, **kw)
-    assert env.observation_space.shape == ((8 + (residual != "none")) * 3,)
+@pytest.mark.parametrize(("residual", "repeat", "history", "stride", "encoding"), [
+    ("none", 5, 3, 1, "raw"), ("cascade", 5, 3, 1, "raw"), ("none", 1, 16, 1, "diff"), ("none", 5, 4, 3, "raw"),
+    ("cascade", 2, 3, 4, "diff"),
+])  # fmt: skip
+def test_env_rate_history_is_the_same_in_training_and_evaluation(residual, repeat, history, stride, encoding):
+    """AgentVecEnv (training) and AgentPolicy (evaluation) stack the env's observations at its own rate, across
+    the action repeat and an episode boundary, identically."""
+    env = make_training_env(1, 7, residual, repeat, history=history, history_stride=stride,
+                            history_encoding=encoding, **KW)  # fmt: skip
     trained = [env.reset()]
-    for _ in range(14):  # 70 env steps: one episode of 50, then into the next
+    for _ in range(70 // repeat):  # one episode of 50 env steps, then into the next
         obs, _, dones, infos = env.step(np.full((1, 1), 0.25, dtype=np.float32))
+        if dones[0]:
+            terminal = infos[0]["terminal_observation"]
         trained.append(obs)
     model = _Recorder()
-    from agents.residual import make_base
-
-    single = gym.make(ENV_ID, **training_env_kwargs(**kw))
-    policy = AgentPolicy(model, base=make_base(residual, single), action_repeat=5, history=3)
+    single = gym.make(ENV_ID, **training_env_kwargs(**KW))
+    policy = AgentPolicy(model, base=make_base(residual, single), action_repeat=repeat, history=history,
+                         history_stride=stride, history_encoding=encoding)  # fmt: skip
     obs, _ = single.reset(seed=7)
-    start = True
+    start, raw = True, []
     for _ in range(70):
         a, _ = policy.predict(obs, None, np.array([start]))
         obs, _, _, truncated, _ = single.step(a)
+        raw.append(obs)
         start = truncated
         if truncated:
             obs, _ = single.reset()
-    assert len(model.seen) == 14
+    assert len(model.seen) == 70 // repeat
     for k, seen in enumerate(model.seen):
         np.testing.assert_allclose(seen[0], trained[k][0], rtol=0, atol=1e-6, err_msg=f"agent step {k}")
+    # the terminal observation's stack ends with the episode's last observation
+    dim = 8 + (residual != "none")
+    np.testing.assert_allclose(terminal[-dim:][:8], raw[49], atol=1e-6)
 
 
 def test_train_with_history_records_it_and_the_loaded_agent_uses_it(tmp_path):
@@ -271,6 +280,10 @@ def test_learning_curves_figure(ppo_run, tmp_path):
 
     out = tmp_path / "curves.png"
     assert curves([str(ppo_run), "--out", str(out)]) == 0
+    from agents.curves import reference_rmse
+
+    refs = reference_rmse([ppo_run], ["cascade", "pid"])
+    assert 0 < refs["cascade"] < refs["pid"]  # the lines are the controllers' RMSE on the same episodes
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     with pytest.raises(SystemExit, match="learning curves"):
         curves([str(tmp_path), "--out", str(out)])
@@ -281,12 +294,15 @@ def test_shipped_agents_load_by_name_and_describe_their_training():
     from controllers.evaluate import default_policies, make_policy
 
     names = shipped_agents()
-    assert {"sac", "ppo", "residual-sac"} <= set(names)
+    groups = {"dagger", "residual-td3"}  # the best pure and the best residual agent, 3 training seeds each
+    assert {f"{g}{s}" for g in groups for s in ("", "-s1", "-s2")} <= set(names)
     assert set(names) <= set(default_policies())
     env = gym.make(ENV_ID, duration=0.005)
     for name in names:
         meta = json.loads((TRAINED / name / "agent.json").read_text())
-        assert meta["command"].startswith("mrdamper train") and meta["timesteps"] > 0 and meta["wall_time_s"] > 0
+        trained = meta["timesteps"] > 0 or meta["pretraining"]["log"]  # RL steps, or DAgger rounds only
+        assert meta["command"].startswith("mrdamper train") and trained and meta["wall_time_s"] > 0
+        assert meta["history_rate"] == "env" and meta["action_repeat"] in (1, 10)
         assert meta["wall_time_s"] <= 1800  # each shipped agent trains in 30 min on this 2-core CPU
         assert {"stable_baselines3", "torch"} <= set(meta["versions"])
         assert (TRAINED / name / "agent.zip").stat().st_size < 5_000_000  # small zips
@@ -314,6 +330,19 @@ def test_seed_statistics_over_an_evaluation(tmp_path, capsys):
     assert "| a/b | 2.0 | 2.0 ± 1.0 (3) | 1.00 |" in printed and "| c/d | 4.0 | 6.0 ± 3.5 (3) | 1.50 |" in printed
     table = json.loads(out.read_text())["table"]
     assert table[1]["sac"]["std"] == pytest.approx(12**0.5)
+    assert seeds_main([str(path), "--group", "sac=sac-s1,sac-s2", "--also", "sac-s0"]) == 0
+    assert "| a/b | 2.0 | 1.0 | 2.5 ± 0.7 (2) | 1.25 |" in capsys.readouterr().out  # a policy beside the reference
+    with pytest.raises(SystemExit, match="no 'pid' row"):
+        seeds_main([str(path), "--group", "sac=sac-s1", "--also", "pid"])
+    # seeds evaluated in two runs of the same scenarios: the rows are joined; a policy in both is an error
+    first = {"meta": {}, "results": [r for r in rows if r["policy"] != "sac-s2"]}
+    second = {"meta": {}, "results": [r for r in rows if r["policy"] == "sac-s2"]}
+    (tmp_path / "a.json").write_text(json.dumps(first))
+    (tmp_path / "b.json").write_text(json.dumps(second))
+    assert seeds_main([str(tmp_path / "a.json"), str(tmp_path / "b.json"), "--group", "sac=sac-s0,sac-s1,sac-s2"]) == 0
+    assert "| a/b | 2.0 | 2.0 ± 1.0 (3) | 1.00 |" in capsys.readouterr().out
+    with pytest.raises(SystemExit, match="also in"):
+        seeds_main([str(tmp_path / "a.json"), str(tmp_path / "a.json"), "--group", "sac=sac-s0"])
     with pytest.raises(SystemExit, match="lacks sac-s9"):
         seeds_main([str(path), "--group", "sac=sac-s0,sac-s9"])
     path.write_text("[]")

@@ -88,6 +88,22 @@ class BoucWenParams:
             c0a=self.c0a * vs, c0b=self.c0b * vs, c1a=self.c1a * vs, c1b=self.c1b * vs,
         )  # fmt: skip
 
+    def perturbed(self, factors: Sequence[float] | np.ndarray) -> BoucWenParams:
+        """A copy with each parameter of :data:`PERTURBABLE` multiplied by its factor (dimensionless, > 0,
+        in that order): a rig whose parameters differ from the nominal (model mismatch).
+
+        n (the exponent) and x0 (the accumulator offset, 0 m nominally) are not perturbed; a parameter that
+        is 0 (k0 nominally) stays 0.
+        """
+        values = np.asarray(factors, dtype=float).ravel()
+        if values.size != len(PERTURBABLE) or not np.all(np.isfinite(values) & (values > 0)):
+            raise ValueError(
+                f"perturbed() needs {len(PERTURBABLE)} positive finite factors ({', '.join(PERTURBABLE)}), "
+                f"got {factors!r}"
+            )
+        pairs = zip(PERTURBABLE, values.tolist(), strict=True)
+        return replace(self, **{name: getattr(self, name) * f for name, f in pairs})
+
     def alpha(self, u: float | np.ndarray) -> float | np.ndarray:
         """α(u) in N/m for effective current ``u`` (A)."""
         return self.alpha_a + u * (self.alpha_b + self.alpha_c * u)
@@ -104,6 +120,11 @@ class BoucWenParams:
     def z_max(self) -> float:
         """Steady-state |z| under sustained motion, (A / (β + γ))^(1/n) in m."""
         return (self.A / (self.beta + self.gamma)) ** (1.0 / self.n)
+
+
+#: The parameters :meth:`BoucWenParams.perturbed` multiplies, in the order of its factors: α(u), c0(u), c1(u)
+#: coefficients, the stiffnesses k0, k1, the hysteresis shape β, γ, A and the current-lag rate η.
+PERTURBABLE = ("alpha_a", "alpha_b", "alpha_c", "c0a", "c0b", "c1a", "c1b", "k0", "k1", "beta", "gamma", "A", "eta")
 
 
 class _Coef:
@@ -265,7 +286,7 @@ class BoucWenRig:
         self._c = _Coef(self.params, self.n)
         self.rng = np.random.default_rng(rng)
         # Exact decay of u - i from the sample start to each half-substep j = 0..2m (held current).
-        decay = np.exp(-np.multiply.outer(np.arange(2 * self.substeps + 1) * (0.5 * self.h), self._c.eta))
+        decay = np.exp(-np.multiply.outer(self._offsets(), self._c.eta))
         self._decay = decay.tolist() if decay.ndim == 1 else list(decay)
         self._frac = [j / (2 * self.substeps) for j in range(2 * self.substeps + 1)]
         self.y = np.zeros(self.n)
@@ -282,13 +303,24 @@ class BoucWenRig:
         self.u[:] = current
         self.force_true[:] = self._c.k1 * (0.0 - self._c.x0)
 
+    def _offsets(self) -> np.ndarray:
+        """Times of the half-substeps j = 0..2m from the sample start (s)."""
+        return np.arange(2 * self.substeps + 1) * (0.5 * self.h)
+
     def set_params(self, params: BoucWenParams | Sequence[BoucWenParams]) -> None:
-        """Replace the parameters (one set, or one per damper) keeping the state; η must not change
-        (the exact current-lag factors are precomputed)."""
+        """Replace the parameters (one set, or one per damper) keeping the state.
+
+        A new η recomputes the exact current-lag factors, each damper's as a rig of its own η alone would
+        (so a batch row is bitwise a single rig with that row's parameters)."""
         coef = _Coef(params, self.n)
         if not np.array_equal(np.broadcast_to(coef.eta, (self.n,)), np.broadcast_to(self._c.eta, (self.n,))):
-            raise ValueError("set_params cannot change eta (the current-lag rate); build a new rig")
-        if isinstance(coef.eta, np.ndarray) and isinstance(self._c.eta, float):
+            offs = self._offsets()
+            if isinstance(coef.eta, float):
+                self._decay = np.exp(-np.multiply.outer(offs, coef.eta)).tolist()
+            else:
+                cols = [np.exp(-np.multiply.outer(offs, e)) for e in coef.eta.tolist()]
+                self._decay = list(np.stack(cols, axis=1))
+        elif isinstance(coef.eta, np.ndarray) and isinstance(self._c.eta, float):
             self._decay = [np.full(self.n, d) for d in self._decay]
         elif isinstance(coef.eta, float) and isinstance(self._c.eta, np.ndarray):
             self._decay = [float(d[0]) for d in self._decay]

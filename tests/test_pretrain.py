@@ -1,0 +1,278 @@
+"""Learning agents that can be believed: env-rate history in training and evaluation, training reward
+transforms, behaviour cloning + DAgger on the cascade, fine-tuning that keeps it, CrossQ and RecurrentPPO."""
+
+from __future__ import annotations
+
+import json
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import mr_env  # noqa: F401  (registers the env)
+from agents.envs import make_training_env, training_env_kwargs
+from agents.policy import AgentPolicy, algorithm
+from agents.pretrain import Normalizer, PretrainSettings, collect, fit, make_callback
+from agents.residual import make_base
+from agents.reward import RewardTransform
+from mr_env.cli import main
+
+ENV_ID = "MRDamperForceTracking-v0"
+KW = {"duration": 0.005, "reference": "reachable", "excitation": "road"}
+TINY = ["--n-envs", "2", "--env-kwargs", '{"duration": 0.01}', "--eval-freq", "256", "--eval-seeds", "1"]
+
+
+def test_reward_transforms_are_monotone_and_checked():
+    r = -(np.array([0.0, 1.0, 30.0, 300.0]) ** 2) / 3000.0**2  # the env's reward at 0, 1, 30, 300 N
+    assert np.array_equal(RewardTransform("env")(r), r.astype(np.float32))
+    scale = RewardTransform("scale", 10.0)(r)
+    np.testing.assert_allclose(scale, [0, -0.01, -9, -900], rtol=1e-5)
+    log = RewardTransform("log", 10.0)(r)
+    np.testing.assert_allclose(log, -np.log1p([0, 0.01, 9, 900]), rtol=1e-5)
+    assert np.all(np.diff(log) < 0)
+    for bad, match in ((("cube", 10.0), "one of"), (("log", 0.0), "positive"), (("log", float("nan")), "positive")):
+        with pytest.raises(ValueError, match=match):
+            RewardTransform(*bad)
+
+
+def test_training_reward_is_transformed_and_the_evaluation_is_not():
+    plain = make_training_env(2, 3, **KW)
+    logged = make_training_env(2, 3, reward=RewardTransform("log", 5.0), **KW)
+    plain.reset(), logged.reset()
+    a = np.full((2, 1), 0.3, dtype=np.float32)
+    for _ in range(10):
+        _, r0, _, _ = plain.step(a)
+        _, r1, _, _ = logged.step(a)
+    np.testing.assert_allclose(r1, -np.log1p(-r0 * (3000.0 / 5.0) ** 2), rtol=1e-4)
+
+
+def test_expert_labels_are_the_cascade_in_closed_loop():
+    """Driven by its own labels (no noise), the demonstration env is the cascade's closed loop."""
+    env = make_training_env(1, 5, history=2, expert="cascade", **KW)
+    settings = PretrainSettings(noise_std=0.0)
+    x, y = collect(env, None, 40, 1.0, settings, np.random.default_rng(0))
+    single = gym.make(ENV_ID, **training_env_kwargs(**KW))
+    cascade = make_base("cascade", single)
+    obs, _ = single.reset(seed=5)
+    state, start = None, True
+    for k in range(40):
+        a, state = cascade.predict(obs, state, np.array([start]))
+        start = False
+        assert y[k, 0] == pytest.approx(float(a[0]), abs=1e-6)
+        np.testing.assert_allclose(x[k, 8:], obs, atol=1e-6)
+        obs, *_ = single.step(a)
+
+
+def test_demonstrations_that_do_not_fit_the_agent_are_refused():
+    class Wide:
+        def predict(self, obs, state=None, episode_start=None, deterministic=True):
+            return np.full((len(obs), 2), 0.5), None
+
+    env = make_training_env(1, 5, **KW)
+    from agents.residual import ActionComposer
+
+    env.expert = ActionComposer(1, Wide())
+    with pytest.raises(ValueError):  # a 2-wide action cannot fill the (n, 1) labels
+        collect(env, None, 10, 1.0, PretrainSettings(), np.random.default_rng(0))
+    with pytest.raises(ValueError, match="no expert"):
+        make_training_env(1, 5, **KW).expert_action  # noqa: B018
+    with pytest.raises(ValueError, match="unknown expert"):
+        PretrainSettings(expert="sac")
+    with pytest.raises(ValueError, match="noise_std"):
+        PretrainSettings(noise_std=5.0)
+
+
+def test_behaviour_cloning_fits_the_labels():
+    from stable_baselines3 import TD3
+
+    env = make_training_env(4, 1, history=4, history_encoding="diff", expert="cascade", **KW)
+    x, y = collect(env, None, 2000, 1.0, PretrainSettings(), np.random.default_rng(0))
+    model = TD3("MlpPolicy", env, seed=0, device="cpu", learning_starts=10**9)
+    norm = Normalizer(x.mean(axis=0), x.var(axis=0))
+    import torch
+
+    with torch.no_grad():
+        before = float(((model.policy._predict(torch.as_tensor(norm(x)), True) - torch.as_tensor(y)) ** 2).mean())
+    after = fit(model, x, y, norm, PretrainSettings(epochs=20, batch_size=256), np.random.default_rng(0))
+    assert after < 0.5 * before
+
+
+def test_critic_warmup_freezes_the_actor_and_the_bc_term_anneals():
+    import torch
+    from stable_baselines3 import TD3
+
+    env = make_training_env(2, 1, **KW)
+    x = np.random.default_rng(0).standard_normal((64, 8)).astype(np.float32)
+    y = np.zeros((64, 1), dtype=np.float32)
+    model = TD3("MlpPolicy", env, seed=0, device="cpu", learning_starts=20, train_freq=1, gradient_steps=1)
+    norm = Normalizer(np.zeros(8), np.ones(8))
+    actor0 = [p.detach().clone() for p in model.actor.parameters()]
+    critic0 = [p.detach().clone() for p in model.critic.parameters()]
+    model.learn(200, callback=make_callback(model, x, y, norm, critic_warmup=10**6, bc_weight=1.0, bc_anneal=100))
+    assert all(torch.equal(a, b) for a, b in zip(actor0, model.actor.parameters(), strict=True))
+    assert not all(torch.equal(a, b) for a, b in zip(critic0, model.critic.parameters(), strict=True))
+    assert all(p.requires_grad for p in model.actor.parameters())  # unfrozen at the end
+    model.learn(200, callback=make_callback(model, x, y, norm, critic_warmup=0, bc_weight=1.0, bc_anneal=100))
+    assert not all(torch.equal(a, b) for a, b in zip(actor0, model.actor.parameters(), strict=True))
+
+
+def test_pretrain_cli_writes_an_agent_that_runs_alone(tmp_path):
+    out = tmp_path / "bc"
+    argv = ["train", "--algo", "td3", "--timesteps", "64", "--action-repeat", "1", "--history", "4",
+            "--history-stride", "2", "--history-encoding", "diff", "--pretrain", "cascade", "--pretrain-samples",
+            "400", "--pretrain-iterations", "1", "--pretrain-epochs", "1", "--reward", "log", "--threads", "1",
+            *TINY, "--out", str(out), "--no-progress"]  # fmt: skip
+    assert main(argv) == 0
+    meta = json.loads((out / "agent.json").read_text())
+    assert meta["history"] == 4 and meta["history_stride"] == 2 and meta["history_encoding"] == "diff"
+    assert meta["history_rate"] == "env" and meta["reward"] == {"kind": "log", "error_scale_N": 10.0}
+    log = meta["pretraining"]["log"]
+    assert [r["round"] for r in log] == [0, 1] and all(np.isfinite(r["rmse"]) for r in log)
+    from agents.curves import main as curves
+    from agents.curves import read_run
+
+    _, _, _, samples, round_rmse = read_run(out)  # the DAgger rounds are on the learning curve
+    assert list(samples) == [400, 800] and np.all(np.isfinite(round_rmse))
+    assert curves([str(out), "--out", str(tmp_path / "c.png"), "--references", ""]) == 0
+    assert (tmp_path / "c.png").read_bytes()[:4] == b"\x89PNG"
+    env = gym.make(ENV_ID, duration=0.01)
+    policy = AgentPolicy.load(out, env)
+    assert policy.base is None and policy.model.observation_space.shape == (32,)
+    obs, _ = env.reset(seed=0)
+    for k in range(30):
+        a, _ = policy.predict(obs, None, np.array([k == 0]))
+        assert env.action_space.contains(a)
+        obs, *_ = env.step(a)
+
+
+@pytest.mark.parametrize(("argv", "match"), [
+    (["--pretrain", "cascade", "--residual", "cascade"], "pure agents"),
+    (["--history", "1", "--history-stride", "4"], "history length of at least 2"),
+    (["--history-stride", "0"], "--history-stride must be at least 1"),
+    (["--pretrain-samples", "0", "--pretrain", "cascade"], "--pretrain-samples must be at least 1"),
+    (["--bc-weight", "nan"], "--bc-weight"),
+])  # fmt: skip
+def test_bad_training_settings_are_clear_errors(tmp_path, argv, match):
+    with pytest.raises(SystemExit, match=match):
+        main(["train", "--algo", "td3", "--timesteps", "64", *TINY, *argv, "--out", str(tmp_path / "x")])
+
+
+@pytest.mark.parametrize("algo", ["crossq", "recurrentppo"])
+def test_crossq_and_recurrent_ppo_train_and_run(tmp_path, algo):
+    assert algorithm(algo).__name__ in ("CrossQ", "RecurrentPPO")
+    out = tmp_path / algo
+    argv = ["train", "--algo", algo, "--timesteps", "256", "--threads", "1", *TINY, "--out", str(out), "--no-progress"]
+    assert main(argv) == 0
+    env = gym.make_vec(ENV_ID, num_envs=2, duration=0.01)
+    policy = AgentPolicy.load(out, env)
+    obs, _ = env.reset(seed=0)
+    for k in range(12):
+        a, _ = policy.predict(obs, None, np.full(2, k == 0))
+        assert a.shape == (2, 1) and np.all(np.abs(a) <= 1)
+        obs, *_ = env.step(a)
+    if algo == "recurrentppo":
+        assert policy.recurrent and policy._lstm is not None
+
+
+def test_bc_schedule():
+    from agents.pretrain import bc_schedule
+
+    assert bc_schedule(-5, 2.0, 100) == 2.0 and bc_schedule(0, 2.0, 100) == 2.0
+    assert bc_schedule(50, 2.0, 100) == pytest.approx(1.0) and bc_schedule(500, 2.0, 100) == 0.0
+    assert bc_schedule(10**9, 2.0, 0) == 2.0  # no anneal: constant
+
+
+def test_td3_bc_keeps_the_actor_during_warmup_then_clones_the_demonstrations():
+    import torch
+
+    from agents.pretrain import td3_bc_class
+
+    env = make_training_env(2, 1, **KW)
+    rng = np.random.default_rng(0)
+    x = rng.standard_normal((256, 8)).astype(np.float32)
+    y = np.tanh(x[:, :1]).astype(np.float32)  # a target the actor can learn
+    norm = Normalizer(np.zeros(8), np.ones(8))
+    model = td3_bc_class()("MlpPolicy", env, seed=0, device="cpu", learning_starts=20, learning_rate=1e-3)
+    model.set_demonstrations(x, y, norm, alpha=0.0, critic_warmup=10**6, bc_weight=1.0, bc_anneal=0)
+    actor0 = [p.detach().clone() for p in model.actor.parameters()]
+    model.learn(100)
+    assert all(torch.equal(a, b) for a, b in zip(actor0, model.actor.parameters(), strict=True))
+
+    def bc_error() -> float:
+        with torch.no_grad():
+            return float(((model.actor(torch.as_tensor(x)) - torch.as_tensor(y)) ** 2).mean())
+
+    before = bc_error()
+    model.critic_warmup = 0
+    model.learn(600, reset_num_timesteps=False)
+    assert bc_error() < 0.5 * before  # α = 0: the actor loss is the BC term alone
+    from stable_baselines3 import TD3
+
+    assert isinstance(model, TD3)
+
+
+@pytest.mark.parametrize("algo", ["td3", "sac", "ppo", "crossq"])
+def test_numpy_inference_is_the_sb3_policy(algo):
+    from agents.policy import numpy_actor
+
+    env = make_training_env(2, 1, history=4, history_encoding="diff", **KW)
+    model = algorithm(algo)("MlpPolicy", env, seed=0, device="cpu")
+    fast = numpy_actor(model)
+    if algo == "crossq":  # batch renormalisation: through SB3's predict
+        assert fast is None
+        return
+    obs = np.random.default_rng(1).standard_normal((64, 32)).astype(np.float32) * 2
+    expect, _ = model.predict(obs, deterministic=True)
+    np.testing.assert_allclose(fast(obs), expect, rtol=0, atol=2e-5)
+
+
+def test_a_history_longer_than_the_episode_is_refused():
+    with pytest.raises(ValueError, match="longer than the episode's 50 steps"):
+        make_training_env(1, 0, history=16, history_stride=4, **KW)  # 61 samples
+    make_training_env(1, 0, history=8, history_stride=7, **KW)  # 50 samples: fits
+
+
+def test_named_training_mixes():
+    import argparse
+
+    from agents.envs import TRAINING_MIXES
+    from agents.train import _env_kwargs
+
+    assert _env_kwargs("coverage") == TRAINING_MIXES["coverage"]
+    plants = {c.get("plant", "hammerstein") for c in TRAINING_MIXES["coverage"]}
+    assert plants == {"hammerstein", "rig"}  # one pure agent for both plants of the default evaluation
+    with pytest.raises(argparse.ArgumentTypeError, match="JSON object"):
+        _env_kwargs("coverage-typo")
+    env = make_training_env(5, 0, mix=TRAINING_MIXES["rig-mismatch"], duration=0.005)
+    assert env.num_envs == 5
+
+
+def test_shipping_keeps_the_actions_and_drops_what_only_training_needs(tmp_path):
+    from agents.ship import main as ship_main
+
+    run = tmp_path / "run"
+    argv = ["train", "--algo", "td3", "--timesteps", "300", "--action-repeat", "1", "--history", "2",
+            "--pretrain", "cascade", "--pretrain-samples", "200", "--pretrain-iterations", "0", "--threads", "1",
+            *TINY, "--out", str(run), "--no-progress"]  # fmt: skip
+    assert main(argv) == 0
+    assert ship_main([str(run), "mine", "--dest", str(tmp_path / "trained")]) == 0
+    shipped = tmp_path / "trained" / "mine"
+    assert (shipped / "agent.zip").stat().st_size <= (run / "agent.zip").stat().st_size
+    from stable_baselines3 import TD3
+
+    slim = TD3.load(shipped / "agent.zip", device="cpu")
+    assert not slim.actor.optimizer.state and not slim.critic.optimizer.state  # no Adam moments shipped
+    assert getattr(slim, "demo_x", None) is None  # nor the demonstrations
+    assert json.loads((shipped / "agent.json").read_text())["shipped_from"] == str(run)
+    env = gym.make_vec(ENV_ID, num_envs=2, duration=0.01)
+    a, b = AgentPolicy.load(run, env), AgentPolicy.load(shipped, env)
+    obs, _ = env.reset(seed=3)
+    for k in range(20):
+        x, _ = a.predict(obs, None, np.full(2, k == 0))
+        y, _ = b.predict(obs, None, np.full(2, k == 0))
+        np.testing.assert_array_equal(x, y)
+        obs, *_ = env.step(x)
+    with pytest.raises(SystemExit, match="not an agent folder"):
+        ship_main([str(tmp_path), "x", "--dest", str(tmp_path / "trained")])
+    with pytest.raises(SystemExit, match="plain folder name"):
+        ship_main([str(run), "../x", "--dest", str(tmp_path / "trained")])
