@@ -214,14 +214,14 @@ class AgentVecEnv(VecEnvWrapper):
             raise ValueError("this env has no expert (make_training_env(..., expert=...))")
         return self.expert.base_action
 
-    def _see(self, obs: np.ndarray, starts: np.ndarray, push: bool) -> np.ndarray | None:
+    def _see(self, obs: np.ndarray, starts: np.ndarray | None, push: bool) -> np.ndarray | None:
         """One env step's observation: the base and the expert act on it (once per env step); the history
         takes it at the env's rate (or at decisions, ``push``)."""
         seen = self.composer.observe(obs)
         if self.expert is not None:
             self.expert.observe(obs)
         if self.env_rate or push:
-            return self.history.push(seen, starts=starts, rows=None if self.env_rate else np.ones(len(obs), bool))
+            return self.history.push(seen, starts=starts)  # a decision-rate buffer advances every row here
         return None
 
     def reset(self) -> np.ndarray:
@@ -241,10 +241,9 @@ class AgentVecEnv(VecEnvWrapper):
             raise RuntimeError("call reset() and step_async(actions) before step_wait()")
         correction = self._actions
         total = np.zeros(self.num_envs, dtype=np.float32)
-        no_starts = np.zeros(self.num_envs, dtype=bool)
         for j in range(self.action_repeat):
             if j:
-                self._see(self._obs, no_starts, False)
+                self._see(self._obs, None, False)
             obs, reward, dones, infos = self.venv.step(self.composer.compose(correction))
             total += reward if self.reward is None else self.reward(reward)
             self._obs = obs

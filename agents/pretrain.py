@@ -102,6 +102,14 @@ def deterministic_action(policy: Any, obs: Any) -> Any:
     return policy._predict(obs, deterministic=True).reshape(-1, 1)
 
 
+def bc_loss(policy: Any, x: Any, y: Any) -> Any:
+    """Behaviour cloning's loss: the mean squared error of the deterministic action on normalised ``x`` against
+    the labels ``y`` (torch tensors), in normalised action units."""
+    import torch.nn.functional as F
+
+    return F.mse_loss(deterministic_action(policy, x), y)
+
+
 def actor_parameters(model: Any) -> list[Any]:
     """The parameters that make the action: the actor of an off-policy model, PPO's policy branch."""
     if getattr(model, "actor", None) is not None:
@@ -162,7 +170,7 @@ def fit(model: Any, x: np.ndarray, y: np.ndarray, norm: Normalizer, settings: Pr
         loss_sum, batches = 0.0, 0
         for i in range(0, len(x), settings.batch_size):
             idx = order[i : i + settings.batch_size]
-            loss = torch.nn.functional.mse_loss(deterministic_action(policy, xt[idx]), yt[idx])
+            loss = bc_loss(policy, xt[idx], yt[idx])
             opt.zero_grad()
             loss.backward()
             opt.step()
@@ -282,7 +290,7 @@ def make_callback(model: Any, x: np.ndarray, y: np.ndarray, norm: Normalizer, cr
             policy = model.policy
             for _ in range(steps_per_rollout):
                 idx = torch.randint(len(xt), (batch_size,), generator=self.gen)
-                loss = w * torch.nn.functional.mse_loss(deterministic_action(policy, xt[idx]), yt[idx])
+                loss = w * bc_loss(policy, xt[idx], yt[idx])
                 self.opt.zero_grad()
                 loss.backward()
                 self.opt.step()
@@ -350,7 +358,7 @@ def td3_bc_class() -> type:
                     actor_loss = -(self.alpha / q.abs().mean().detach().clamp_min(1e-8)) * q.mean()
                     if w > 0 and self.demo_x is not None:
                         idx = th.randint(len(self.demo_x), (batch_size,))
-                        actor_loss = actor_loss + w * F.mse_loss(self.actor(self.demo_x[idx]), self.demo_y[idx])
+                        actor_loss = actor_loss + w * bc_loss(self.policy, self.demo_x[idx], self.demo_y[idx])
                     actor_losses.append(actor_loss.item())
                     self.actor.optimizer.zero_grad()
                     actor_loss.backward()

@@ -22,6 +22,8 @@ from typing import Any
 
 import numpy as np
 
+from mr_env.observation import HistoryBuffer
+
 RESIDUAL_BASES = ("none", "cascade", "pid")
 #: the bound of the residual correction, in normalised action units
 DEFAULT_RESIDUAL_SCALE = 0.3
@@ -90,10 +92,10 @@ class ActionComposer:
 HISTORY_RATES = ("env", "decision")
 
 
-def make_history(n: int, dim: int, length: int = 1, stride: int = 1, encoding: str = "raw", rate: str = "env"):
+def make_history(
+    n: int, dim: int, length: int = 1, stride: int = 1, encoding: str = "raw", rate: str = "env"
+) -> HistoryBuffer:
     """The agent's :class:`mr_env.observation.HistoryBuffer` for ``n`` rows of ``dim`` entries."""
-    from mr_env.observation import HistoryBuffer
-
     if rate not in HISTORY_RATES:
         raise ValueError(f"history rate must be one of {HISTORY_RATES}, got {rate!r}")
     if rate == "decision" and (stride != 1 or encoding != "raw"):

@@ -67,6 +67,10 @@ class HistoryBuffer:
         self._head = 0  # index of the newest sample in the ring (shared by all rows: they push together)
         self._pushed = False
         self.out = np.zeros((self.n, self.length * self.dim), dtype=np.float32)
+        # per head: the ring indices of the returned samples, oldest first (a step only looks them up)
+        back = self.stride * np.arange(self.length - 1, -1, -1)
+        self._index = [(h - back) % self.window for h in range(self.window)]
+        self._samples = np.zeros((self.n, self.length, self.dim), dtype=np.float32)  # gathered, before encoding
 
     @property
     def size(self) -> int:
@@ -78,15 +82,15 @@ class HistoryBuffer:
         bound = OBS_BOUND if self.encoding == "raw" or self.length == 1 else 2 * OBS_BOUND
         return gym.spaces.Box(-bound, bound, shape=(self.size,), dtype=np.float32)
 
-    def _indices(self, head: int) -> np.ndarray:
-        """Ring indices of the returned samples, oldest first."""
-        return (head - self.stride * np.arange(self.length - 1, -1, -1)) % self.window
-
-    def _stack(self, samples: np.ndarray) -> np.ndarray:
-        """(m, length, dim) samples, oldest first → (m, length · dim) in the buffer's encoding."""
+    def _encode(self, samples: np.ndarray, out: np.ndarray) -> np.ndarray:
+        """(m, length, dim) samples, oldest first → ``out`` (m, length · dim) in the buffer's encoding."""
+        view = out.reshape(samples.shape)
         if self.encoding == "diff" and self.length > 1:
-            samples = np.concatenate([np.diff(samples, axis=1), samples[:, -1:]], axis=1)
-        return samples.reshape(samples.shape[0], -1)
+            np.subtract(samples[:, 1:], samples[:, :-1], out=view[:, :-1])
+            view[:, -1] = samples[:, -1]
+        else:
+            view[...] = samples
+        return out
 
     def push(self, obs: np.ndarray, starts: np.ndarray | None = None, rows: np.ndarray | None = None) -> np.ndarray:
         """Append ``obs`` (n, dim) for every row; rows in ``starts`` (bool (n,)) begin an episode: their history
@@ -103,14 +107,14 @@ class HistoryBuffer:
             raise ValueError("rows= is for a history pushed at decision steps (pad='zeros'); all rows advance here")
         head = (self._head + 1) % self.window
         self._ring[:, head] = obs
-        fresh = np.ones(self.n, dtype=bool) if not self._pushed else np.zeros(self.n, dtype=bool)
-        if starts is not None:
-            fresh |= np.asarray(starts, dtype=bool)
-        if fresh.any():
+        if not self._pushed:
+            self._ring[:] = obs[:, None, :]
+        elif starts is not None and np.any(starts):
+            fresh = np.asarray(starts, dtype=bool)
             self._ring[fresh] = obs[fresh, None, :]
         self._head, self._pushed = head, True
-        self.out[:] = self._stack(self._ring[:, self._indices(head)])
-        return self.out
+        np.take(self._ring, self._index[head], axis=1, out=self._samples)
+        return self._encode(self._samples, self.out)
 
     def _push_rows(self, obs: np.ndarray, rows: np.ndarray, starts: np.ndarray | None) -> np.ndarray:
         """Per-row advance (a shift, the ring kept in order with its head at the end): only ``rows`` take ``obs``."""
@@ -120,8 +124,7 @@ class HistoryBuffer:
         ring[rows, :-1] = ring[rows, 1:]  # the ring is kept in order here (head fixed at the end)
         ring[rows, -1] = obs[rows]
         self._head, self._pushed = self.window - 1, True
-        self.out[:] = self._stack(ring)
-        return self.out
+        return self._encode(ring, self.out)
 
     def terminal(self, i: int, obs: np.ndarray) -> np.ndarray:
         """Row ``i``'s stack as it would be with ``obs`` (dim,) pushed, without changing it (SB3's
@@ -129,7 +132,7 @@ class HistoryBuffer:
         head = (self._head + 1) % self.window
         ring = self._ring[i].copy()
         ring[head] = np.asarray(obs, dtype=np.float32)
-        return self._stack(ring[self._indices(head)][None])[0].copy()
+        return self._encode(ring[self._index[head]][None], np.empty((1, self.size), np.float32))[0]
 
 
 class HistoryObservation(gym.ObservationWrapper):
