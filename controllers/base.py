@@ -45,6 +45,8 @@ class EnvInterface:
         action_low, action_high: physical action range (``action_unit``), mapped affinely onto [-1, 1].
         action_unit: unit of the physical action ("N" for the linear block's force command).
         linear_params: the linear block a model-based controller may assume, or None.
+        obs_dim: length of the env's observation (8, more with the env's ``preview``: a policy that does not
+            read the preview ignores the entries after the first 8).
     """
 
     ts: float
@@ -53,6 +55,7 @@ class EnvInterface:
     action_high: float
     action_unit: str = "N"
     linear_params: LinearBlockParams | None = None
+    obs_dim: int = N_OBS
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.ts) and self.ts > 0):
@@ -86,6 +89,7 @@ def env_interface(env: Any) -> EnvInterface:
         action_high=hi,
         action_unit=str(getattr(u, "action_unit", "N")),
         linear_params=getattr(u, "linear_params", None),
+        obs_dim=int(getattr(getattr(u, "config", None), "obs_dim", N_OBS)),
     )
 
 
@@ -107,6 +111,7 @@ class ObservationPolicy(ABC):
 
     def __init__(self, interface: EnvInterface) -> None:
         self.interface = interface
+        self.obs_dim = interface.obs_dim
         self.ts = interface.ts
         s = interface.scales
         # Physical value of each observation entry = normalised value * scale.
@@ -123,7 +128,8 @@ class ObservationPolicy(ABC):
     # -- unit conversions ---------------------------------------------------------------------------
     def physical(self, observation: np.ndarray) -> np.ndarray:
         """Observation(s) in SI units (N, N/s, N/s², m, m/s, physical previous action), float64 copy."""
-        p = np.asarray(observation, dtype=float) * self._scale
+        obs = np.asarray(observation, dtype=float)
+        p = obs * self._scale if obs.shape[-1] == self._scale.size else obs[..., : self._scale.size] * self._scale
         p[..., OBS.PREV_ACTION] += self._mid
         return p
 
@@ -144,7 +150,7 @@ class ObservationPolicy(ABC):
 
         ``deterministic`` is accepted for SB3 compatibility; these controllers are deterministic.
         """
-        if self.has_fast_path and type(observation) is np.ndarray and observation.shape == (N_OBS,):
+        if self.has_fast_path and type(observation) is np.ndarray and observation.shape == (self.obs_dim,):
             if state is None or (
                 type(state) is np.ndarray
                 and state.shape == (1, self.state_dim)
@@ -201,17 +207,18 @@ class ObservationPolicy(ABC):
         """
 
     # -- validation ---------------------------------------------------------------------------------
-    @staticmethod
-    def _check_observation(observation: Any) -> np.ndarray:
+    def _check_observation(self, observation: Any) -> np.ndarray:
+        d = self.obs_dim
         try:
             obs = np.asarray(observation, dtype=float)
         except (TypeError, ValueError):
-            raise ValueError(f"observation must be numeric, shape ({N_OBS},) or (n, {N_OBS})") from None
+            raise ValueError(f"observation must be numeric, shape ({d},) or (n, {d})") from None
         if obs.ndim == 1:
             obs = obs[None, :]
-        if obs.ndim != 2 or obs.shape[1] != N_OBS or obs.shape[0] == 0:
+        if obs.ndim != 2 or obs.shape[1] != d or obs.shape[0] == 0:
+            extra = " and the env's preview" if d > N_OBS else ""
             raise ValueError(
-                f"observation must have shape ({N_OBS},) or (n, {N_OBS}) (indices mr_env.env.OBS), "
+                f"observation must have shape ({d},) or (n, {d}) (indices mr_env.env.OBS{extra}), "
                 f"got {np.shape(observation)}"
             )
         finite = np.isfinite(obs)

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import math
+import operator
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from enum import IntEnum
 from typing import Any
@@ -78,6 +80,8 @@ class EnvConfig:
         obs_scales: ObservationScales | dict[str, float] | None = None,
         force_noise_std: float = 0.0,
         action_rate_weight: float = 0.0,
+        preview: int | Sequence[int] | None = None,
+        preview_motion: bool = True,
     ) -> None:
         self.ts = _positive("ts (sample time, s)", ts)
         self.duration = _positive("duration (s)", duration)
@@ -111,6 +115,8 @@ class EnvConfig:
             excitation = "none" if plant == "linear" else "sine"
         self.excitation = make_excitation(excitation, **(excitation_kwargs or {}))
         self.t_grid = np.arange(self.n_steps + 1) * self.ts
+        self.preview = preview_offsets(preview)
+        self.preview_motion = bool(preview_motion)
         s = self.obs_scales
         self.inv_scales = np.array(
             [
@@ -124,6 +130,14 @@ class EnvConfig:
                 1.0,
             ]
         )
+        #: 1 / scale of each preview entry: F*(t + j ts) for j in preview, then x, then ẋ ahead
+        self.preview_inv_scales = 1.0 / preview_scales(s, self.preview.size, self.preview_motion)
+        #: length of the observation vector: the 8 entries of OBS, then the preview
+        self.obs_dim = len(OBS) + self.preview_inv_scales.size
+
+    def preview_index(self, k: np.ndarray | int) -> np.ndarray:
+        """Sample indices k + j (clamped at the episode's last sample) of the preview at sample ``k`` (int or (n,))."""
+        return np.minimum(np.add.outer(k, self.preview), self.n_steps)
 
     def make_plant(self, n: int) -> Plant:
         """The plant for a batch of ``n``, checked against the variation setting."""
@@ -253,6 +267,17 @@ class MRDamperForceTrackingEnv(PlantActionMap, gym.Env):
 
     The observation returned by ``step`` holds the values at the end of the sample, t_{k+1}.
 
+    **Preview** (``preview=``, default off): on a test machine the actuator's command is known in advance, on a
+    car a preview sensor sees the road ahead. With offsets j_1 < … < j_P (``preview=P`` means j = 1 … P) the
+    observation grows to ``8 + 3P`` entries (``8 + P`` with ``preview_motion=False``); past the episode's
+    end the last sample is repeated:
+
+    | Num               | Observation                               | Scale (default)        |
+    |-------------------|-------------------------------------------|------------------------|
+    | 8 … 7+P           | F*(t + j_i ts), feasible reference ahead  | force = 3000 N         |
+    | 8+P … 7+2P        | x(t + j_i ts), piston displacement ahead  | displacement = 0.037 m |
+    | 8+2P … 7+3P       | ẋ(t + j_i ts), piston velocity ahead      | velocity = 0.6 m/s     |
+
     For learning controllers, which cannot see the force's dynamics behind G(s) in one observation,
     :class:`mr_env.observation.HistoryObservation` (``length``, ``stride``, ``encoding="raw" | "diff"``) gives the
     last ``length`` observations ``stride`` samples apart — all of it measurable on a rig (load cell,
@@ -313,6 +338,8 @@ class MRDamperForceTrackingEnv(PlantActionMap, gym.Env):
     * ``ts``: sample time in s (default 1e-4; a model file identified at another ts is refused);
       ``duration``: episode length in s (default 1.5).
     * ``obs_scales``: an :class:`ObservationScales` or a dict of its fields.
+    * ``preview``: None (default), an int P (the next P samples) or a sequence of sample offsets j ≥ 1 whose
+      reference (and, with ``preview_motion=True``, the default, piston motion) join the observation (table above).
     * ``force_noise_std``: load-cell noise on the measured force (N, default 0).
     * ``action_rate_weight``: weight of the action-rate penalty (default 0).
     * ``render_mode``: ``"rgb_array"`` — a live plot of reference, force and current over the last
@@ -348,7 +375,8 @@ class MRDamperForceTrackingEnv(PlantActionMap, gym.Env):
         self._f: dict[str, list[float]] = {}  # this episode's series as floats (see reset)
         self._inv_f = cfg.inv_scales.tolist()
         self.action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
-        self.observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, shape=(len(OBS),), dtype=np.float32)
+        self.observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, shape=(cfg.obs_dim,), dtype=np.float32)
+        self._preview = cfg.preview.size > 0
         self._force_hist = np.zeros(self.n_steps + 1)
         self._action_hist = np.zeros(self.n_steps + 1)
         self._row = np.zeros(1, dtype=int)
@@ -460,7 +488,14 @@ class MRDamperForceTrackingEnv(PlantActionMap, gym.Env):
             f["v"][k] * inv[6],
             self._prev_action * inv[7],
         )
-        return np.array([b if y > b else (-b if y < -b else y) for y in values], dtype=np.float32)
+        obs = np.array([b if y > b else (-b if y < -b else y) for y in values], dtype=np.float32)
+        if not self._preview:
+            return obs
+        ep, cfg = self.episode, self.config
+        idx = cfg.preview_index(k)
+        ahead = [ep.reference[0, idx]] + [ep.x[0, idx], ep.v[0, idx]] * cfg.preview_motion
+        ahead = np.concatenate(ahead) * cfg.preview_inv_scales
+        return np.concatenate([obs, np.clip(ahead, -b, b).astype(np.float32)])
 
     def _info(self) -> dict[str, float]:
         k, f = self._k, self._f
@@ -482,6 +517,34 @@ class MRDamperForceTrackingEnv(PlantActionMap, gym.Env):
             "v": f["v"][k],
             "infeasible_fraction": float(self.episode.infeasible[0]),
         }
+
+
+def preview_scales(scales: ObservationScales, n_offsets: int, motion: bool) -> np.ndarray:
+    """Physical value of 1.0 in each preview entry (N, then m and m/s with ``motion``), ``n_offsets`` of each."""
+    parts = [scales.force] + [scales.displacement, scales.velocity] * bool(motion)
+    return np.repeat(np.array(parts, dtype=float), n_offsets)
+
+
+def preview_offsets(preview: int | Sequence[int] | None) -> np.ndarray:
+    """The preview's sample offsets j ≥ 1 (sorted, unique) from ``preview``: an int P (j = 1 .. P), a sequence of
+    offsets, or None / 0 (no preview)."""
+    if preview is None or (isinstance(preview, (int, np.integer)) and not isinstance(preview, bool) and preview == 0):
+        return np.zeros(0, dtype=np.int64)
+    if isinstance(preview, (int, np.integer)) and not isinstance(preview, bool):
+        if preview < 0:
+            raise ValueError(
+                f"preview must be an int >= 0 (samples ahead), a sequence of offsets >= 1 or None; got {preview}"
+            )
+        return np.arange(1, int(preview) + 1, dtype=np.int64)
+    try:
+        offsets = [operator.index(j) for j in preview]
+    except TypeError:
+        raise ValueError(
+            f"preview must be an int >= 0 (samples ahead), a sequence of int offsets >= 1 or None; got {preview!r}"
+        ) from None
+    if not offsets or min(offsets) < 1:
+        raise ValueError(f"preview offsets must be ints >= 1 (samples ahead), got {preview!r}")
+    return np.array(sorted(set(offsets)), dtype=np.int64)
 
 
 def _positive(name: str, value: float) -> float:

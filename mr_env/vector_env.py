@@ -52,7 +52,7 @@ class MRDamperForceTrackingVectorEnv(PlantActionMap, VectorEnv):
         self.plant = cfg.make_plant(n)
         self.episode = cfg.make_episodes(self.plant, n)
         self.single_action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
-        self.single_observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, shape=(len(OBS),), dtype=np.float32)
+        self.single_observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, shape=(cfg.obs_dim,), dtype=np.float32)
         self.action_space = batch_space(self.single_action_space, n)
         self.observation_space = batch_space(self.single_observation_space, n)
         self._rngs = [seeding.np_random()[0] for _ in range(n)]
@@ -189,7 +189,20 @@ class MRDamperForceTrackingVectorEnv(PlantActionMap, VectorEnv):
         obs[OBS.PREV_ACTION] = self._prev
         obs *= self._inv_col
         np.minimum(np.maximum(obs, -OBS_BOUND, out=obs), OBS_BOUND, out=obs)
-        return obs.T.astype(np.float32, order="C")
+        if not self.config.preview.size:
+            return obs.T.astype(np.float32, order="C")
+        return np.concatenate([obs.T, self._preview()], axis=1).astype(np.float32)
+
+    def _preview(self) -> np.ndarray:
+        """The preview entries (n, obs_dim - 8): F* at k + j, then x and ẋ there, scaled and clipped."""
+        cfg, ep = self.config, self.episode
+        rows, k = self._at
+        idx = cfg.preview_index(k)
+        if not isinstance(rows, slice):
+            rows = rows[:, None]
+        series = [ep.reference] + [ep.x, ep.v] * cfg.preview_motion
+        ahead = np.concatenate([a[rows, idx] for a in series], axis=1) * cfg.preview_inv_scales
+        return np.clip(ahead, -OBS_BOUND, OBS_BOUND)
 
     def _infos(self) -> dict[str, Any]:
         ref = self._gather(self.episode.reference)

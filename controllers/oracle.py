@@ -1,0 +1,386 @@
+"""The physical limit of a scenario: the best action sequence with the whole episode known (a non-causal bound).
+
+On the gated Hammerstein plant the memory does not depend on the current (:mod:`mr_env.plants.gated`), so once
+the episode's motion, δ and reference are known the force is an explicit function of the current sequence::
+
+    u = lag ∗ i,   c = u / i_s,   w_k = v_s a0_k + y_s (a1_k c_k + a2_k c_k²),   F = G ∗ (w + δ)
+
+(the coil lag u_{k} = ρ u_{k-1} + (1 - ρ) i_k, the memory's coefficients a_k along the motion, the episode's
+plant-variation scales y_s, v_s, and G(s) discretised exactly). The best currents in [0, I_max]^T,
+
+    min_i  Σ_{t_k ≥ settle} (F*_k - F_k)²,
+
+are a smooth box-constrained least-squares problem; :class:`LimitProblem` solves it with L-BFGS-B (Byrd, Lu,
+Nocedal, Zhu 1995) and the exact gradient by the adjoint method: the transpose of a causal linear filter is the
+same filter run backwards in time, so one gradient costs two forward and two backward ``lfilter`` passes.
+On the linear block (``plant="linear"``, the action a force command u) w = u and the problem is a convex QP;
+the same solver finds its global optimum.
+
+Nothing causal can do better than this number on the same episode: it is the scenario's limit, reported beside
+every controller as a bound (``mrdamper evaluate --policies oracle``; never ranked as a controller). It is not a
+bound where the model is not the plant: on ``plant="rig"`` :class:`OraclePolicy` replays open-loop the currents
+that are optimal for the identified model on the rig's motion, δ and reference — a *model-optimal replay*, which
+a feedback controller can beat (``rig_limit`` is a separate computation on the rig's own equations).
+
+:class:`OraclePolicy` has the SB3 ``predict`` signature: at an episode start it reads the episode the env drew
+(``env.episode``: reference, δ, motion memory, plant scales), solves each row's problem, and then replays the
+solution, quantised exactly as the env will apply it (float32 actions), so the env's forces equal
+:meth:`LimitProblem.forward` on the replayed currents to rounding (≈ 1e-11 N).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from scipy.optimize import Bounds, minimize
+from scipy.signal import lfilter
+from threadpoolctl import threadpool_limits
+
+from mr_env.metrics import window_mask
+from mr_env.plants.linear_block import LinearBlockParams, discrete_tf, zoh_discretize
+
+#: default settle time (s) before which errors are not counted (the evaluation's default)
+DEFAULT_SETTLE = 0.1
+
+
+@dataclass
+class LimitSolution:
+    """The solution of one :class:`LimitProblem`.
+
+    Attributes:
+        action: the optimal physical action per sample (T,) (A, or N on the linear block), held over
+            [t_k, t_{k+1}).
+        force: the force it gives at t_1 .. t_T (T,) (N).
+        rmse, max_error: of F* - F over the counted samples (N).
+        iterations, evaluations: L-BFGS-B iterations and objective/gradient evaluations.
+        seconds: wall time of the solve (s).
+        converged: L-BFGS-B's own convergence flag (False: iteration limit reached).
+        message: L-BFGS-B's message.
+        kkt: max |projected gradient| at the solution relative to that at the start: 0 at a KKT point.
+    """
+
+    action: np.ndarray
+    force: np.ndarray
+    rmse: float
+    max_error: float
+    iterations: int
+    evaluations: int
+    seconds: float
+    converged: bool
+    message: str
+    kkt: float
+
+
+class LimitProblem:
+    """min Σ w_k (F*_k - F_k(a))² over actions a in [low, high]^T for one episode of a Hammerstein or linear plant.
+
+    Index k = 0 .. T-1: the action a_k and δ_k are held over [t_k, t_{k+1}); F_k, F*_k and the weight are at
+    t_{k+1}.
+
+    Args:
+        reference: F* at t_1 .. t_T (T,) (N), the feasible reference the env rewards.
+        delta: δ held over each sample (T,) (N).
+        weight: 1 where the error counts (after settle), 0 elsewhere (T,).
+        linear: G(s); ts: sample time (s).
+        low, high: the action's bounds (A for a current, N for the linear block's force command).
+        memory: the gated model's coefficients (T, 3) (N) of w = a0 + a1 c + a2 c² along the episode's motion;
+            None for the linear block (w = a).
+        rho: the coil lag's per-sample decay exp(-η ts); current_scale: i_s (A), c = u / i_s.
+        scales: the episode's plant-variation (yield, viscous) scales (default 1, 1).
+    """
+
+    def __init__(
+        self,
+        reference: np.ndarray,
+        delta: np.ndarray,
+        weight: np.ndarray,
+        linear: LinearBlockParams,
+        ts: float,
+        low: float,
+        high: float,
+        memory: np.ndarray | None = None,
+        rho: float = 0.0,
+        current_scale: float = 1.0,
+        scales: tuple[float, float] = (1.0, 1.0),
+    ) -> None:
+        self.reference = np.asarray(reference, dtype=float)
+        T = self.reference.shape[0]
+        self.delta = np.asarray(delta, dtype=float)
+        self.weight = np.asarray(weight, dtype=float)
+        if self.reference.ndim != 1 or self.delta.shape != (T,) or self.weight.shape != (T,):
+            raise ValueError(
+                f"reference, delta and weight must be 1-D of equal length, got {self.reference.shape}, "
+                f"{self.delta.shape}, {self.weight.shape}"
+            )
+        if not (np.all(np.isfinite(self.reference)) and np.all(np.isfinite(self.delta))):
+            raise ValueError("reference and delta must be finite")
+        if np.any(self.weight < 0) or not self.weight.any():
+            raise ValueError("weight must be >= 0 with at least one sample counted")
+        if not (np.isfinite(low) and np.isfinite(high) and high > low):
+            raise ValueError(f"action bounds must be finite with high > low, got [{low}, {high}]")
+        self.low, self.high = float(low), float(high)
+        self.memory = None if memory is None else np.asarray(memory, dtype=float)
+        if self.memory is not None and self.memory.shape != (T, 3):
+            raise ValueError(f"memory must have shape (T, 3) = ({T}, 3), got {self.memory.shape}")
+        if not 0.0 <= rho < 1.0:
+            raise ValueError(f"rho (the coil lag's per-sample decay) must lie in [0, 1), got {rho!r}")
+        self.rho = float(rho)
+        self.inv_is = 1.0 / float(current_scale)
+        ys, vs = (float(s) for s in scales)
+        if self.memory is not None:
+            # w = v_s a0 + y_s (a1 c + a2 c²), with the variation folded into the coefficients once
+            self._b0 = vs * self.memory[:, 0]
+            self._b1 = ys * self.memory[:, 1]
+            self._b2 = ys * self.memory[:, 2]
+        Ad, Bd = zoh_discretize(linear.A, linear.B, ts)
+        self.num, self.den = discrete_tf(Ad, Bd[:, 0], linear.gain)
+        self._n_counted = float(self.weight.sum())
+
+    @property
+    def n_steps(self) -> int:
+        return int(self.reference.shape[0])
+
+    def _effective(self, action: np.ndarray) -> np.ndarray:
+        """c = u / i_s, u the coil lag's output after each sample (from rest)."""
+        return lfilter([1.0 - self.rho], [1.0, -self.rho], action) * self.inv_is
+
+    def nonlinear_output(self, action: np.ndarray) -> np.ndarray:
+        """w (T,) (N): the nonlinear block's output for the action sequence (the action itself on the linear block)."""
+        a = np.asarray(action, dtype=float)
+        if self.memory is None:
+            return a.copy()
+        c = self._effective(a)
+        return self._b0 + c * (self._b1 + c * self._b2)
+
+    def forward(self, action: np.ndarray) -> np.ndarray:
+        """The force F at t_1 .. t_T (N) for the action sequence (T,), from rest."""
+        return lfilter(self.num, self.den, self.nonlinear_output(action) + self.delta)
+
+    def objective(self, action: np.ndarray) -> tuple[float, np.ndarray]:
+        """(½ mean of the counted squared errors (N²), its gradient (T,)) — the mean makes J = RMSE²/2."""
+        a = np.asarray(action, dtype=float)
+        if self.memory is None:
+            w, c = a, None
+        else:
+            c = self._effective(a)
+            w = self._b0 + c * (self._b1 + c * self._b2)
+        e = self.reference - lfilter(self.num, self.den, w + self.delta)
+        we = self.weight * e
+        J = 0.5 * float(we @ e) / self._n_counted
+        # adjoint: the transpose of a causal filter is the same filter backwards in time
+        g = lfilter(self.num, self.den, (-we / self._n_counted)[::-1])[::-1]
+        if c is not None:
+            g = g * (self._b1 + 2.0 * self._b2 * c) * self.inv_is
+            g = lfilter([1.0 - self.rho], [1.0, -self.rho], g[::-1])[::-1]
+        return J, g
+
+    def projected_gradient(self, action: np.ndarray, gradient: np.ndarray) -> np.ndarray:
+        """The gradient with the components that point out of the box at an active bound set to 0 (0 at a KKT point)."""
+        pg = np.array(gradient, dtype=float)
+        at_low = action <= self.low
+        at_high = action >= self.high
+        pg[at_low] = np.minimum(pg[at_low], 0.0)
+        pg[at_high] = np.maximum(pg[at_high], 0.0)
+        return pg
+
+    def solve(self, start: np.ndarray | None = None, maxiter: int = 500, maxcor: int = 10) -> LimitSolution:
+        """L-BFGS-B from ``start`` (default: the middle of the box) to the limit's action sequence."""
+        T = self.n_steps
+        x0 = np.full(T, 0.5 * (self.low + self.high)) if start is None else np.clip(start, self.low, self.high)
+        if x0.shape != (T,):
+            raise ValueError(f"start must have shape ({T},), got {np.shape(start)}")
+        _, g0 = self.objective(x0)
+        self._pg0 = pg0 = float(np.max(np.abs(self.projected_gradient(x0, g0)))) or 1.0
+        tic = time.perf_counter()
+        # L-BFGS-B's vector work is BLAS level 1 on T values: threads only add contention (25x slower on a
+        # loaded 2-core machine)
+        with threadpool_limits(1, user_api="blas"):
+            res = minimize(
+                self.objective,
+                x0,
+                jac=True,
+                method="L-BFGS-B",
+                bounds=Bounds(np.full(T, self.low), np.full(T, self.high)),
+                options={"maxiter": int(maxiter), "maxcor": int(maxcor), "ftol": 1e-13, "gtol": 1e-12 * pg0},
+            )
+        seconds = time.perf_counter() - tic
+        x = np.clip(res.x, self.low, self.high)
+        return self.solution(x, res.nit, res.nfev, seconds, bool(res.success), str(res.message), pg0)
+
+    def solution(
+        self,
+        action: np.ndarray,
+        iterations: int = 0,
+        evaluations: int = 0,
+        seconds: float = 0.0,
+        converged: bool = True,
+        message: str = "",
+        pg0: float | None = None,
+    ) -> LimitSolution:
+        """A :class:`LimitSolution` for a given action sequence (its force, errors and KKT residual relative to
+        ``pg0``, default the last :meth:`solve`'s projected gradient at its start)."""
+        pg0 = pg0 or getattr(self, "_pg0", 1.0)
+        force = self.forward(action)
+        mask = self.weight > 0
+        e = (self.reference - force)[mask]
+        _, g = self.objective(action)
+        kkt = float(np.max(np.abs(self.projected_gradient(action, g)))) / pg0
+        return LimitSolution(
+            action=action,
+            force=force,
+            rmse=float(np.sqrt(np.mean(e * e))),
+            max_error=float(np.max(np.abs(e))),
+            iterations=int(iterations),
+            evaluations=int(evaluations),
+            seconds=seconds,
+            converged=converged,
+            message=message,
+            kkt=kkt,
+        )
+
+
+def _base(env: Any) -> Any:
+    """The env object that holds ``episode`` and ``plant`` (a vector env, or a single env unwrapped)."""
+    return env if hasattr(env, "episode") else getattr(env, "unwrapped", env)
+
+
+def model_memory(env: Any, row: int = 0, model: Any = None) -> np.ndarray:
+    """The gated model's coefficients (T, 3) (N) along row ``row``'s motion in the episode the env drew.
+
+    On the Hammerstein plant (``model`` None) they are the plant's own (the episode's ``a0, a1, a2``); for any
+    other plant, ``model`` (a :class:`~mr_env.plants.gated.GatedModel`, e.g. the identified one) is run on the
+    episode's motion."""
+    base = _base(env)
+    ep = base.episode
+    T = base.n_steps
+    if model is None:
+        if not getattr(ep, "has_memory", False):
+            raise ValueError(
+                "this env's plant has no current-independent memory (needs plant='hammerstein' with the gated model); "
+                "pass model= to use an identified gated model on the episode's motion"
+            )
+        return np.stack([ep.a0[row, :T], ep.a1[row, :T], ep.a2[row, :T]], axis=1)
+    return model.memory(ep.x[row, 1 : T + 1, None], ep.v[row, 1 : T + 1, None])[:, 0, :]
+
+
+def episode_problem(env: Any, row: int = 0, settle: float = DEFAULT_SETTLE, model: Any = None) -> LimitProblem:
+    """The :class:`LimitProblem` of row ``row`` of the episode the env drew at its last ``reset``.
+
+    ``env``: a single env (wrapped or not) or the native vector env, after ``reset``. The Hammerstein plant uses its
+    own memory (the limit); the rig needs ``model`` (the model-optimal currents, not a bound there); the linear plant
+    needs nothing."""
+    base = _base(env)
+    ep, plant = base.episode, base.plant
+    T = base.n_steps
+    t = base.config.t_grid[1:]
+    weight = window_mask(t, (settle, float(t[-1]))).astype(float)
+    low, high = float(plant.action_low), float(plant.action_high)
+    common = {
+        "reference": ep.reference[row, 1 : T + 1],
+        "delta": ep.delta[row, :T],
+        "weight": weight,
+        "linear": plant.linear_params,
+        "ts": base.ts,
+        "low": low,
+        "high": high,
+    }
+    if plant.action_unit != "A":  # the linear block: w is the force command itself
+        return LimitProblem(**common)
+    forward = model if model is not None else getattr(plant, "model", None)
+    if forward is None or not hasattr(forward, "rho"):
+        raise ValueError(
+            f"the limit needs the gated forward model's structure; plant {type(plant).__name__} has none "
+            "(pass model= a GatedModel)"
+        )
+    scales = (1.0, 1.0)
+    if model is None and ep.plant_scales is not None:
+        scales = tuple(float(s) for s in ep.scales[row, :2])
+    return LimitProblem(
+        **common,
+        memory=model_memory(env, row, model),
+        rho=forward.rho,
+        current_scale=forward.scales["current"],
+        scales=scales,
+    )
+
+
+def quantise_action(env: Any, action: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(float32 normalised actions, the physical actions the env applies for them): the env's own arithmetic."""
+    base = _base(env)
+    lo, hi = float(base.plant.action_low), float(base.plant.action_high)
+    a = np.clip(((np.asarray(action, float) - 0.5 * (hi + lo)) / (0.5 * (hi - lo))), -1.0, 1.0).astype(np.float32)
+    return a, lo + 0.5 * (a.astype(float) + 1.0) * (hi - lo)
+
+
+class OraclePolicy:
+    """The limit as a policy with the SB3 ``predict`` signature: solves each row's :class:`LimitProblem` from the
+    episode the env drew when that row starts, then replays it (non-causal: it reads the future).
+
+    Args:
+        env: the env it runs in (single or native vector env); it reads ``env.episode`` at each episode start.
+        settle: the error before this time (s) is not counted.
+        model: on a plant without its own memory (the rig) the gated model whose optimal currents are replayed
+            (default: the shipped identified ``"forward"`` model) — a model-optimal replay, not a bound.
+        maxiter: L-BFGS-B iteration limit.
+    """
+
+    is_bound = True
+
+    def __init__(self, env: Any, settle: float = DEFAULT_SETTLE, model: Any = None, maxiter: int = 500) -> None:
+        base = _base(env)
+        self.env = env
+        self.settle = float(settle)
+        self.maxiter = int(maxiter)
+        plant = base.plant
+        self.model = model
+        if plant.action_unit == "A" and not getattr(base.episode, "has_memory", False) and model is None:
+            from mr_env.plants.rnn import load_model
+
+            self.model = load_model("forward", ts=base.ts)
+        #: True where the replay is the plant's limit, False where it is a model-optimal replay (a mismatched plant)
+        self.is_bound = self.model is None
+        self.solutions: dict[int, LimitSolution] = {}
+        self._actions: np.ndarray | None = None
+
+    @classmethod
+    def from_env(cls, env: Any, **kwargs: Any) -> OraclePolicy:
+        return cls(env, **kwargs)
+
+    def solve_rows(self, rows: np.ndarray) -> None:
+        """Solve the problems of ``rows`` of the env's present episode."""
+        base = _base(self.env)
+        n, T = int(getattr(base, "num_envs", 1)), base.n_steps
+        if self._actions is None or self._actions.shape != (n, T):
+            self._actions = np.zeros((n, T), dtype=np.float32)
+        for r in rows:
+            problem = episode_problem(self.env, int(r), self.settle, self.model)
+            sol = problem.solve(maxiter=self.maxiter)
+            # what the env will apply: the float32 action's current, and the force and errors that gives
+            self._actions[r], applied = quantise_action(self.env, sol.action)
+            self.solutions[int(r)] = problem.solution(
+                applied, sol.iterations, sol.evaluations, sol.seconds, sol.converged, sol.message
+            )
+
+    def predict(
+        self,
+        observation: np.ndarray,
+        state: np.ndarray | None = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = True,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        obs = np.asarray(observation)
+        single = obs.ndim == 1
+        n = 1 if single else obs.shape[0]
+        k = np.zeros(n, dtype=np.int64) if state is None else np.asarray(state, dtype=np.int64).reshape(n).copy()
+        start = np.ones(n, bool) if state is None or episode_start is None else np.asarray(episode_start, bool)
+        start = np.broadcast_to(start.reshape(-1), (n,))
+        if start.any():
+            self.solve_rows(np.flatnonzero(start))
+            k[start] = 0
+        T = self._actions.shape[1]
+        action = self._actions[np.arange(n), np.minimum(k, T - 1)].reshape(n, 1)
+        k += 1
+        return (action[0] if single else action), k
