@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from enum import IntEnum
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
+from gymnasium.envs.registration import EnvSpec
 
 from mr_env.episode import MEMORY, EpisodeSignals, check_episode_memory
 from mr_env.plants import Plant, PlantVariation, make_plant, make_variation
@@ -316,7 +317,8 @@ class MRDamperForceTrackingEnv(PlantActionMap, gym.Env):
     * ``force_noise_std``: load-cell noise on the measured force (N, default 0).
     * ``action_rate_weight``: weight of the action-rate penalty (default 0).
     * ``render_mode``: ``"rgb_array"`` — a live plot of reference, force and current over the last
-      ``render_window`` s (default 0.2), for :class:`gymnasium.wrappers.RecordVideo`.
+      ``render_window`` s (default 0.2), for :class:`gymnasium.wrappers.RecordVideo` (which needs moviepy:
+      the ``plot`` extra installs it).
 
     ``info`` carries the physical values at t_{k+1}: ``t`` (s), ``reference`` (feasible, N),
     ``reference_raw`` (N), ``reference_rate`` (N/s), ``reference_acc`` (N/s²), ``band_low``/``band_high``
@@ -326,6 +328,21 @@ class MRDamperForceTrackingEnv(PlantActionMap, gym.Env):
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 30}
+    _spec: EnvSpec | None = None
+
+    @property
+    def spec(self) -> EnvSpec | None:
+        """The spec ``gym.make`` gave, carrying the episode length the arguments imply
+        (``max_episode_steps = duration / ts``): wrappers that read it (``TimeAwareObservation``) work. The env
+        truncates at that step itself, so ``gym.make(env.spec)``'s ``TimeLimit`` truncates at the same step."""
+        spec = self._spec
+        if spec is None or spec.max_episode_steps is not None:
+            return spec
+        return replace(spec, max_episode_steps=self.n_steps)
+
+    @spec.setter
+    def spec(self, value: EnvSpec | None) -> None:
+        self._spec = value
 
     def __init__(self, render_mode: str | None = None, render_window: float = 0.2, **kwargs: Any) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:

@@ -42,6 +42,18 @@ def test_train_writes_a_complete_agent_folder(ppo_run):
     assert rows[0] == "timesteps,rmse,return" and len(rows) >= 2
 
 
+def test_training_logs_stay_inside_pytest_tmp(ppo_run, tmp_path_factory):
+    """SB3 writes its logger folder where SB3_LOGDIR points (tests/conftest.py), not ``/tmp/SB3-<date>``."""
+    import os
+    import tempfile
+    from pathlib import Path
+
+    logs = Path(os.environ["SB3_LOGDIR"])
+    assert logs.is_dir()  # created by SB3's logger during the training run
+    base = tmp_path_factory.getbasetemp()
+    assert logs.is_relative_to(base) and Path(tempfile.gettempdir()).is_relative_to(base)
+
+
 def test_resume_continues_the_run(ppo_run):
     before = json.loads((ppo_run / "agent.json").read_text())["timesteps"]
     argv = ["train", "--algo", "ppo", "--timesteps", "512", *TINY, "--out", str(ppo_run), "--no-progress", "--resume"]

@@ -167,3 +167,23 @@ def test_importing_mr_env_does_not_import_torch():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
+
+
+def test_time_aware_observation_reads_the_episode_length_from_the_spec():
+    """The spec carries max_episode_steps = duration / ts, so TimeAwareObservation accepts the env."""
+    from gymnasium.wrappers import TimeAwareObservation
+
+    env = TimeAwareObservation(make(duration=0.002, ts=1e-4), normalize_time=True)
+    assert env.spec.max_episode_steps == 20 and env.unwrapped.n_steps == 20
+    obs, _ = env.reset(seed=0)
+    assert obs.shape == (9,) and obs[-1] == 0.0
+    steps, truncated = 0, False
+    while not truncated:
+        obs, _, terminated, truncated, _ = env.step(np.zeros(1, dtype=np.float32))
+        steps += 1
+        assert not terminated
+    assert steps == 20 and obs[-1] == pytest.approx(1.0)
+    again = gym.make(env.spec.id, **env.spec.kwargs)  # a spec-made env truncates at the same step
+    assert again.spec.max_episode_steps == 20
+    limited = gym.make(mr_env.ENV_ID, plant="linear", duration=0.002, max_episode_steps=5)
+    assert limited.spec.max_episode_steps == 5  # an explicit TimeLimit still wins
