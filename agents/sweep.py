@@ -8,6 +8,11 @@ after some steps is worse than the median of the trials before it at that point 
 storage is a journal file (``<out>/sweep.journal``: embedded, nothing to start); any Optuna RDB URL lets
 workers on many machines share one study (run the same command on each). The best trial so far is written as
 ``<out>/best.yml``, an rl-zoo3 file that ``mrdamper train --config`` takes.
+
+Installs: ``pip install -e ".[rl,sweep]"`` (Optuna); for a PostgreSQL storage ``".[rl,sweep-db]"`` (Optuna and
+the psycopg 3 driver that SQLAlchemy maps ``postgresql://`` to). Workers may start at the same moment on a
+fresh database: creating the schema and the study is retried (:func:`open_study`), so one worker's
+``CREATE TYPE``/``CREATE TABLE`` racing another's is not fatal.
 """
 
 from __future__ import annotations
@@ -15,6 +20,8 @@ from __future__ import annotations
 import argparse
 import copy
 import math
+import random
+import time
 from pathlib import Path
 from typing import Any
 
@@ -42,10 +49,60 @@ def suggest(trial: Any, algo: str) -> dict[str, Any]:
     return hp
 
 
+#: attempts at creating the schema and the study when workers start together on a fresh database
+OPEN_ATTEMPTS = 8
+
+
+def storage_url(storage: str) -> str:
+    """An RDB URL with its driver named: ``postgresql://`` is psycopg 3 (the sweep-db extra's driver) whatever
+    SQLAlchemy's default for the dialect; any other URL unchanged."""
+    scheme, sep, rest = storage.partition("://")
+    return f"postgresql+psycopg://{rest}" if sep and scheme in ("postgresql", "postgres") else storage
+
+
+def require_optuna(storage: str | None) -> Any:
+    """Optuna (and, for a PostgreSQL URL, its driver), or a SystemExit naming the extra that installs it."""
+    try:
+        import optuna
+    except ModuleNotFoundError:
+        raise SystemExit(
+            'mrdamper sweep needs Optuna, which the sweep extra installs: pip install -e ".[rl,sweep]" '
+            '(with a PostgreSQL storage: ".[rl,sweep-db]")'
+        ) from None
+    scheme = storage_url(storage).partition("://")[0] if storage else ""
+    if scheme.startswith("postgresql+"):
+        import importlib.util
+
+        driver = scheme.partition("+")[2]
+        if importlib.util.find_spec(driver) is None:
+            raise SystemExit(
+                f"mrdamper sweep: the storage {scheme}:// needs the {driver} driver, which the "
+                'sweep-db extra installs: pip install -e ".[rl,sweep-db]"'
+            )
+    return optuna
+
+
+def open_study(optuna: Any, storage: Any, attempts: int = OPEN_ATTEMPTS, **kwargs: Any) -> Any:
+    """``optuna.create_study(load_if_exists=True)`` on ``storage`` (a journal storage or an RDB URL), retrying
+    with a random back-off (0.1-0.6 s, growing) where workers starting together race on creating the schema
+    (``CREATE TYPE``: IntegrityError; ``CREATE TABLE``: ProgrammingError) or the study."""
+    import sqlalchemy.exc
+
+    races = (sqlalchemy.exc.IntegrityError, sqlalchemy.exc.ProgrammingError, optuna.exceptions.DuplicatedStudyError)
+    for attempt in range(1, attempts + 1):
+        try:
+            rdb = optuna.storages.RDBStorage(storage) if isinstance(storage, str) else storage
+            return optuna.create_study(storage=rdb, load_if_exists=True, **kwargs)
+        except races:
+            if attempt == attempts:
+                raise
+            time.sleep((0.1 + 0.5 * random.random()) * attempt)
+    raise AssertionError("unreachable")  # pragma: no cover
+
+
 def sweep(args: argparse.Namespace) -> Any:
     """Run ``args.trials`` trials of the study (created or continued); returns the study."""
-    import optuna
-
+    optuna = require_optuna(args.storage)
     from agents.train import load_hyperparams, train, write_hyperparams
 
     out = Path(args.out)
@@ -56,10 +113,12 @@ def sweep(args: argparse.Namespace) -> Any:
         from optuna.storages.journal import JournalFileBackend
 
         storage = JournalStorage(JournalFileBackend(storage))
-    study = optuna.create_study(
+    else:
+        storage = storage_url(storage)
+    study = open_study(
+        optuna,
+        storage,
         study_name=args.study or f"mrdamper-{args.algo}",
-        storage=storage,
-        load_if_exists=True,
         direction="minimize",
         sampler=optuna.samplers.TPESampler(seed=args.seed),
         pruner=optuna.pruners.MedianPruner(n_startup_trials=2, n_warmup_steps=0),
@@ -68,6 +127,7 @@ def sweep(args: argparse.Namespace) -> Any:
 
     def objective(trial: optuna.Trial) -> float:
         hp = suggest(trial, args.algo)
+        trial.set_user_attr("hyperparameters", {**base, **hp})
         targs = copy.copy(args)
         targs.out, targs.resume, targs.config = out / f"trial-{trial.number}", False, args.config
 
@@ -77,11 +137,11 @@ def sweep(args: argparse.Namespace) -> Any:
                 raise optuna.TrialPruned()
 
         _, final = train(targs, overrides=hp, on_eval=report)
-        trial.set_user_attr("hyperparameters", {**base, **hp})
         return final["rmse"] if math.isfinite(final["rmse"]) else float("inf")
 
     study.optimize(objective, n_trials=args.trials)
-    done = [t for t in study.trials if t.value is not None]
+    # completed trials only: a pruned trial carries its last intermediate value, not a final RMSE
+    done = [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE]
     if done:
         best = min(done, key=lambda t: t.value)
         path = write_hyperparams(out / "best.yml", best.user_attrs["hyperparameters"])
