@@ -21,6 +21,7 @@ import argparse
 import copy
 import math
 import random
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -93,10 +94,16 @@ def open_study(optuna: Any, storage: Any, attempts: int = OPEN_ATTEMPTS, **kwarg
         try:
             rdb = optuna.storages.RDBStorage(storage) if isinstance(storage, str) else storage
             return optuna.create_study(storage=rdb, load_if_exists=True, **kwargs)
-        except races:
+        except races as exc:
             if attempt == attempts:
                 raise
-            time.sleep((0.1 + 0.5 * random.random()) * attempt)
+            wait = (0.1 + 0.5 * random.random()) * attempt
+            print(
+                f"mrdamper sweep: another worker is creating the study ({type(exc).__name__}); "
+                f"retrying in {wait:.1f} s (attempt {attempt + 1}/{attempts})",
+                file=sys.stderr,
+            )
+            time.sleep(wait)
     raise AssertionError("unreachable")  # pragma: no cover
 
 
