@@ -28,14 +28,13 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from mr_env.identification.data import DamperTest, read_utfsm  # noqa: E402
+from mr_env.identification.data import UTFSM_DIR, DamperTest, read_utfsm  # noqa: E402
 from mr_env.metrics import rmse  # noqa: E402
 from mr_env.plants.rig import BoucWenParams, simulate  # noqa: E402
 from mr_env.results import write_json  # noqa: E402
 
-#: Where the measured tests are looked for: inside the repository, then the shared folder beside it.
-DATA_CANDIDATES = (ROOT / "data" / "utfsm-sine-tests", ROOT.parent / "shared" / "data" / "utfsm-sine-tests")
-DEFAULT_DATA = next((p for p in DATA_CANDIDATES if p.is_dir()), DATA_CANDIDATES[0])
+#: The measured tests: the 30 shipped with the package (mr_env/data/utfsm-sine-tests)
+DEFAULT_DATA = UTFSM_DIR
 
 
 def rig_forces(tests: list[DamperTest], params: BoucWenParams | None = None, method: str = "rk4") -> list[np.ndarray]:

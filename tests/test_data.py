@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from mr_env.identification.data import (
+    UTFSM_DIR,
     DamperTest,
     DataFormatError,
     read_dataset,
@@ -17,10 +18,7 @@ from mr_env.identification.data import (
     write_dataset,
 )
 
-UTFSM = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "utfsm-sine-tests"
-UTFSM = next(
-    (p for p in (Path(__file__).resolve().parents[1] / "data" / "utfsm-sine-tests", UTFSM) if p.is_dir()), UTFSM
-)
+UTFSM = UTFSM_DIR
 HEADER = "# units: t=s current=A x=m v=m/s force=N\ntest_id,t,current,x,v,force\n"
 
 
@@ -224,9 +222,23 @@ def test_read_utfsm_errors(tmp_path):
         read_utfsm(empty)
 
 
-@pytest.mark.skipif(not UTFSM.is_dir(), reason="measured data folder not present")
-def test_read_utfsm_shared_data():
-    tests = read_utfsm(UTFSM)
+def test_shipped_measured_tests_are_the_originals_with_their_licence():
+    """The 30 measured tests ship gzip-compressed, byte for byte the originals (SHA256SUMS), with the MIT
+    licence and a README naming the source."""
+    import gzip
+    import hashlib
+
+    sums = dict(line.split()[::-1] for line in (UTFSM / "SHA256SUMS").read_text().splitlines())
+    assert len(sums) == 30
+    for name, digest in sums.items():
+        assert hashlib.sha256(gzip.decompress((UTFSM / f"{name}.gz").read_bytes())).hexdigest() == digest, name
+    assert "MIT License" in (UTFSM / "LICENSE").read_text()
+    assert "DanielMaurelE/vRTHS_AMBC_MRdamper" in (UTFSM / "README.md").read_text()
+
+
+def test_read_utfsm_shipped_data():
+    tests = read_utfsm()
+    assert read_utfsm(UTFSM)[0].name == tests[0].name == "2mm5Hz0A"
     assert len(tests) == 30
     assert {t.meta["nominal_current"] for t in tests} == {0.0, 0.25, 0.5, 0.75, 1.0}
     peak_v = max(np.abs(t.v).max() for t in tests)
@@ -434,3 +446,23 @@ def test_plot_characteristics_needs_constant_tests(tmp_path):
         plot_characteristics([_test(current=np.linspace(0, 1, 50))], tmp_path)
     (path,) = plot_characteristics([_test("m1", current=0.0), _test("m2", current=1.0)], tmp_path)
     assert path.name == "characteristics_v0.126.png" and path.stat().st_size > 1000
+
+
+def test_read_utfsm_reads_gzip_like_plain_text(tmp_path):
+    import gzip
+
+    plain = _utfsm_file(tmp_path)
+    packed = tmp_path / "gz" / "25mm0x25Hz0x75A.txt.gz"
+    packed.parent.mkdir()
+    packed.write_bytes(gzip.compress(plain.read_bytes()))
+    (a,), (b,) = read_utfsm(plain), read_utfsm(packed.parent)
+    assert a.name == b.name == "25mm0x25Hz0x75A" and np.array_equal(a.force, b.force) and np.array_equal(a.x, b.x)
+
+
+def test_identification_loads_the_shipped_tests_by_name(tmp_path, monkeypatch):
+    from mr_env.identification.train import load_tests
+
+    monkeypatch.chdir(tmp_path)  # no file named utfsm here
+    tests, what = load_tests("utfsm", ts=0.001)
+    assert len(tests) == 30 and "mr_env/data/utfsm-sine-tests (shipped)" in what
+    assert all(t.ts == pytest.approx(0.001) for t in tests)

@@ -45,6 +45,7 @@ column.
 
 from __future__ import annotations
 
+import gzip
 import json
 import math
 import re
@@ -402,6 +403,9 @@ def _read_npz(path: Path) -> list[DamperTest]:
     return tests
 
 
+#: The 30 measured UTFSM tests shipped with the package (gzip-compressed originals, MIT licence: see the
+#: folder's LICENSE and README.md).
+UTFSM_DIR = Path(__file__).resolve().parent.parent / "data" / "utfsm-sine-tests"
 #: ``<amplitude>mm<frequency>Hz<current>A.txt``, ``x`` for the decimal point (data/utfsm-sine-tests).
 _UTFSM_NAME = re.compile(r"^(?P<amp>\d+(?:x\d+)?)mm(?P<freq>\d+(?:x\d+)?)Hz(?P<cur>\d+(?:x\d+)?)A$")
 
@@ -410,18 +414,26 @@ def _utfsm_number(s: str) -> float:
     return float(s.replace("x", "."))
 
 
-def read_utfsm(path: str | Path) -> list[DamperTest]:
-    """Read the measured tests of ``data/utfsm-sine-tests`` (one file, or every matching file of a directory).
+def _utfsm_stem(path: Path) -> str:
+    """``25mm0x25Hz0x75A`` for ``25mm0x25Hz0x75A.txt`` or ``25mm0x25Hz0x75A.txt.gz``."""
+    name = path.name[: -len(".gz")] if path.name.endswith(".gz") else path.name
+    return name[: -len(".txt")] if name.endswith(".txt") else Path(name).stem
+
+
+def read_utfsm(path: str | Path = UTFSM_DIR) -> list[DamperTest]:
+    """Read measured UTFSM tests: one file, or every matching file of a directory (default: the 30 shipped
+    with the package, :data:`UTFSM_DIR`).
 
     Files: whitespace-separated columns time (s), displacement (mm), velocity (mm/s), force (N), named
-    ``<amplitude>mm<frequency>Hz<current>A.txt`` (``x`` = decimal point). Converted to SI; the current is
+    ``<amplitude>mm<frequency>Hz<current>A.txt`` (``x`` = decimal point), or the same gzip-compressed
+    (``.txt.gz``). Converted to SI; the current is
     the constant nominal current from the file name. Tests are sorted by (amplitude, frequency, current).
     ``meta``: ``amplitude`` (m, nominal), ``frequency`` (Hz), ``nominal_current`` (A), ``kind``
     ("measured"), ``source``, ``file`` and ``origin`` (the public repository and licence).
     """
     path = Path(path)
     if path.is_dir():
-        files = [p for p in path.glob("*.txt") if _UTFSM_NAME.match(p.stem)]
+        files = [p for p in [*path.glob("*.txt"), *path.glob("*.txt.gz")] if _UTFSM_NAME.match(_utfsm_stem(p))]
         if not files:
             raise DataFormatError(f"{path}: no files named like '25mm0x25Hz0x75A.txt' in this directory")
         tests = [_read_utfsm_file(p) for p in files]
@@ -430,12 +442,14 @@ def read_utfsm(path: str | Path) -> list[DamperTest]:
 
 
 def _read_utfsm_file(path: Path) -> DamperTest:
-    m = _UTFSM_NAME.match(path.stem)
-    if not m or path.suffix != ".txt":
-        raise DataFormatError(f"{path}: file name is not of the form <amp>mm<freq>Hz<current>A.txt (x = decimal point)")
+    m = _UTFSM_NAME.match(_utfsm_stem(path))
+    if not m or not path.name.endswith((".txt", ".txt.gz")):
+        raise DataFormatError(
+            f"{path}: file name is not of the form <amp>mm<freq>Hz<current>A.txt or .txt.gz (x = decimal point)"
+        )
     amplitude, frequency, current = (_utfsm_number(m[g]) for g in ("amp", "freq", "cur"))
     rows = []
-    with path.open("r", encoding="utf-8") as fh:
+    with gzip.open(path, "rt", encoding="utf-8") if path.name.endswith(".gz") else path.open(encoding="utf-8") as fh:
         for lineno, raw in enumerate(fh, start=1):
             parts = raw.split()
             if not parts:
@@ -472,7 +486,7 @@ def _read_utfsm_file(path: Path) -> DamperTest:
         "file": str(path),
         "origin": "DanielMaurelE/vRTHS_AMBC_MRdamper (MIT licence), measured on an MTS rig",
     }
-    return DamperTest(path.stem, **cols, meta=meta)
+    return DamperTest(_utfsm_stem(path), **cols, meta=meta)
 
 
 def _is_float(s: str) -> bool:
