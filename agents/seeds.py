@@ -20,6 +20,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from mr_env.results import write_json
+
 
 def parse_group(text: str) -> tuple[str, list[str]]:
     """``NAME=POLICY,POLICY,...`` -> (NAME, [POLICY, ...])."""
@@ -124,11 +126,7 @@ def main(argv: list[str] | None = None) -> int:
         raise SystemExit(f"{', '.join(map(str, args.results))}: {exc}") from None
     print(markdown(table, list(groups), args.reference, args.metric, also))
     if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(
-            json.dumps({"source": [str(p) for p in args.results], "groups": groups, "table": table}, indent=1)
-        )
-        print(f"wrote {args.json}")
+        write_json(args.json, {"source": [str(p) for p in args.results], "groups": groups, "table": table}, indent=1)
     return 0
 
 

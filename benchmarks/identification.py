@@ -17,15 +17,14 @@ Without ``--data`` the data set is regenerated in memory exactly as the shipped 
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
-from pathlib import Path
 
 from mr_env.identification import data
 from mr_env.identification.report import identification_metrics, markdown_table
 from mr_env.identification.train import load_tests
-from mr_env.plants.rnn import load_model
+from mr_env.plants.model_file import load_model
+from mr_env.results import write_json
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -72,10 +71,7 @@ def main(argv: list[str] | None = None) -> int:
                 )
     print()
     print(markdown_table(metrics))
-    out = Path(args.json)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(metrics, indent=1) + "\n")
-    print(f"wrote {out}")
+    write_json(args.json, metrics, indent=1)
     return 0
 
 

@@ -27,7 +27,6 @@ ramp lag of 8000 N/s × 50 µs, i.e. half a 10 kHz sample, rather than corner tr
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 from collections.abc import Callable, Sequence
@@ -36,6 +35,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from mr_env.results import write_json
 
 #: Table I of the paper: (maximum error, RMSE) in N.
 PAPER_TABLE1: dict[str, tuple[float, float]] = {
@@ -386,9 +387,7 @@ def run(args: argparse.Namespace) -> int:
         )
         print(f"wrote {args.markdown}")
     if args.json is not None:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(results, indent=2) + "\n", encoding="utf-8")
-        print(f"wrote {args.json}")
+        write_json(args.json, results)
     if args.plot is not None:
         for path in plot(results, traces, args.plot):
             print(f"wrote {path}")

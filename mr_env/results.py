@@ -2,7 +2,12 @@
 
 from __future__ import annotations
 
+import datetime
 import json
+import os
+import platform
+import shlex
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -18,9 +23,51 @@ def _plain(value: Any) -> Any:
     return str(value)
 
 
+def machine() -> str:
+    """The machine a measurement ran on, in words (CPU model, cores, OS, Python, NumPy): no host name."""
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as f:
+            cpu = next((ln.split(":", 1)[1].strip() for ln in f if ln.startswith("model name")), cpu)
+    except OSError:
+        pass
+    return (
+        f"{cpu}, {os.cpu_count()} cores, {platform.system()} {platform.machine()}, "
+        f"Python {platform.python_version()}, NumPy {np.__version__}"
+    )
+
+
+def _command_line() -> str:
+    """``sys.argv`` as the user typed it: ``mrdamper ...``, ``python -m pkg ...``, ``python path/to/x.py ...``."""
+    prog = Path(sys.argv[0])
+    if prog.name == "__main__.py":
+        head = f"python -m {prog.parent.name}"
+    elif prog.suffix == ".py":
+        try:
+            head = f"python {prog.resolve().relative_to(Path.cwd())}"
+        except ValueError:
+            head = f"python {prog}"
+    else:
+        head = prog.name
+    return " ".join([head, *(shlex.quote(a) for a in sys.argv[1:])])
+
+
+def provenance(command: str | None = None) -> dict[str, str]:
+    """``{"command", "date", "machine"}`` of a measurement: the command line (default ``sys.argv``), the UTC
+    date and time (ISO 8601) and :func:`machine`; the stamp under every table generated from the results."""
+    return {
+        "command": command or _command_line(),
+        "date": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
+        "machine": machine(),
+    }
+
+
 def write_json(path: str | Path, data: Any, indent: int = 2, note: str = "") -> Path:
     """Write ``data`` as JSON to ``path`` (parent folders made; NumPy values as numbers, other values JSON
-    cannot hold as text) and print ``wrote PATH`` (with ``note`` after it, e.g. a duration)."""
+    cannot hold as text) and print ``wrote PATH`` (with ``note`` after it, e.g. a duration). A dict gets a
+    ``provenance`` entry (:func:`provenance`) unless it has one."""
+    if isinstance(data, dict) and "provenance" not in data:
+        data = {**data, "provenance": provenance()}
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(data, indent=indent, default=_plain) + "\n")

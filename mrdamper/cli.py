@@ -23,6 +23,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "generate-data": ("mr_env.identification.generate", "write the identification data set from the virtual rig"),
     "identify": ("mr_env.identification.train", "identify forward/inverse models (gated or Elman) from a data set"),
     "report": ("mr_env.identification.report", "figures and metrics of an identified model (Figs. 2-5, 8, 10)"),
+    "tables": ("mrdamper.tables", "regenerate (or --check) the tables of README and docs from their results JSON"),
 }
 
 

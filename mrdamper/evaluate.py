@@ -39,6 +39,7 @@ from agents.policy import AgentFolder  # importing agents registers the shipped 
 from controllers.registry import make_policy, policy_names
 from controllers.table1 import _grid
 from mr_env.plants import VARIATIONS, plant_names
+from mr_env.results import provenance
 from mr_env.rollout import METRICS, Episode, episode_metrics, run_policy
 from mr_env.signals.disturbances import DISTURBANCES
 from mr_env.signals.references import REFERENCES
@@ -230,7 +231,8 @@ def write_outputs(results: Sequence[dict[str, Any]], meta: dict[str, Any], direc
         w.writeheader()
         w.writerows(results)
     js = directory / "results.json"
-    js.write_text(json.dumps({"meta": meta, "results": list(results)}, indent=1) + "\n")
+    prov = provenance(meta["command"])  # the command, date and machine under every table made from this file
+    js.write_text(json.dumps({"meta": meta, "results": list(results), "provenance": prov}, indent=1) + "\n")
     return [md, csv_path, js]
 
 

@@ -26,3 +26,20 @@ def test_ci_runs_exactly_the_readme_test_command():
 def test_readme_main_job_is_the_evaluation():
     main = next(c for c in _readme_commands() if "mrdamper" in c)
     assert "mrdamper evaluate" in main
+
+
+def test_readme_quick_start_runs():
+    """The README's Python quick start runs as printed (the default env, the cascade by name)."""
+    import re
+
+    text = (ROOT / "README.md").read_text()
+    blocks = re.findall(r"```python\n(.*?)```", text, re.S)
+    assert blocks, "the README has a Python quick start"
+    namespace: dict = {}
+    exec(compile(blocks[0], "README.md", "exec"), namespace)  # noqa: S102
+    assert namespace["truncated"] and abs(namespace["info"]["force"]) > 0
+
+
+def test_readme_is_a_front_door():
+    assert len((ROOT / "README.md").read_bytes()) <= 12 * 1024
+    assert "../shared" not in (ROOT / "README.md").read_text()
