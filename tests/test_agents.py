@@ -16,7 +16,7 @@ from agents.policy import AgentPolicy
 from agents.residual import make_base
 from agents.train import load_hyperparams, split_hyperparams
 from controllers.cascade import CascadePolicy
-from mr_env.cli import main
+from mrdamper.cli import main
 
 ENV_ID = "MRDamperForceTracking-v0"
 KW = {"duration": 0.005, "reference": "reachable", "excitation": "road"}
@@ -40,6 +40,18 @@ def test_train_writes_a_complete_agent_folder(ppo_run):
     assert meta["wall_time_s"] > 0 and "train" in meta["command"]
     rows = (ppo_run / "evaluations.csv").read_text().splitlines()
     assert rows[0] == "timesteps,rmse,return" and len(rows) >= 2
+
+
+def test_training_logs_stay_inside_pytest_tmp(ppo_run, tmp_path_factory):
+    """SB3 writes its logger folder where SB3_LOGDIR points (tests/conftest.py), not ``/tmp/SB3-<date>``."""
+    import os
+    import tempfile
+    from pathlib import Path
+
+    logs = Path(os.environ["SB3_LOGDIR"])
+    assert logs.is_dir()  # created by SB3's logger during the training run
+    base = tmp_path_factory.getbasetemp()
+    assert logs.is_relative_to(base) and Path(tempfile.gettempdir()).is_relative_to(base)
 
 
 def test_resume_continues_the_run(ppo_run):
@@ -291,7 +303,7 @@ def test_learning_curves_figure(ppo_run, tmp_path):
 
 def test_shipped_agents_load_by_name_and_describe_their_training():
     from agents.policy import TRAINED, shipped_agents
-    from controllers.evaluate import default_policies, make_policy
+    from mrdamper.evaluate import default_policies, make_policy
 
     names = shipped_agents()
     groups = {"dagger", "residual-td3"}  # the best pure and the best residual agent, 3 training seeds each
