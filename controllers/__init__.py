@@ -7,6 +7,9 @@
 * baselines on the current: :class:`ClippedOptimalPolicy` (Dyke et al. 1996), :class:`InverseOnlyPolicy`,
   :class:`CurrentPidPolicy`, :class:`ConstantCurrentPolicy`;
 * :class:`PidPolicy` — a discrete PID baseline;
+* :class:`MpcPolicy` — receding-horizon MPC with preview (the env's ``preview=``) on the identified model;
+* :class:`OraclePolicy` / :class:`LimitProblem` — the scenario's limit, the best action sequence with the
+  episode known (a non-causal bound, :mod:`controllers.oracle`);
 * building blocks: :class:`ExtendedStateObserver`, :class:`SlidingModeLaw`, :class:`TrackingDifferentiator`.
 
 Importing this package registers the model-based policies by name (:mod:`controllers.registry`:
@@ -21,6 +24,8 @@ from controllers.cascade import CascadePolicy, PaperCascadePolicy
 from controllers.differentiator import TrackingDifferentiator
 from controllers.eso import PAPER_GAINS, ExtendedStateObserver, current_estimator_gain
 from controllers.eso_smc import EsoSmcPolicy
+from controllers.mpc import MpcPolicy
+from controllers.oracle import LimitProblem, OraclePolicy
 from controllers.pid import PidGains, PidPolicy, pole_placement_gains
 from controllers.registry import make_policy, policy_names, register_policy
 from controllers.smc import SlidingModeGains, SlidingModeLaw
@@ -32,6 +37,9 @@ __all__ = [
     "ConstantCurrentPolicy",
     "CurrentPidPolicy",
     "InverseOnlyPolicy",
+    "LimitProblem",
+    "MpcPolicy",
+    "OraclePolicy",
     "PaperCascadePolicy",
     "EnvInterface",
     "EsoSmcPolicy",

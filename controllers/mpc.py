@@ -41,6 +41,7 @@ from scipy.signal import lfilter
 from controllers.base import N_OBS, EnvInterface, ObservationPolicy, env_interface
 from controllers.cascade import OMEGA_O_TS, check_model
 from controllers.eso import ExtendedStateObserver
+from controllers.registry import register_policy
 from mr_env.env import OBS, preview_scales
 from mr_env.plants.gated import GatedModel, ScalarGatedStep
 from mr_env.plants.linear_block import discrete_tf, zoh_discretize
@@ -102,6 +103,7 @@ class MpcPolicy(ObservationPolicy):
         regularization: λ relative to the mean diagonal of the Gauss–Newton matrix.
         iterations: Gauss–Newton steps per solve.
         smoothing: μ, the move penalty's weight on the same relative scale.
+        preview_motion: whether the env's preview carries the motion (needed on a current-driven plant).
     """
 
     def __init__(
@@ -115,6 +117,7 @@ class MpcPolicy(ObservationPolicy):
         regularization: float = DEFAULT_REGULARIZATION,
         iterations: int = 1,
         smoothing: float = DEFAULT_SMOOTHING,
+        preview_motion: bool = True,
     ) -> None:
         super().__init__(interface)
         self.observer = observer
@@ -156,12 +159,15 @@ class MpcPolicy(ObservationPolicy):
         else:
             self._lag_free, self._lag, self._H = np.zeros(N), blocks, 0
         # preview layout: F* at 1..P, then x and ẋ at 1..P (motion needed on a current-driven plant)
-        if self.obs_dim != N_OBS + P * (3 if motion else 1):
+        if motion and not preview_motion:
+            raise ValueError("mpc on a current-driven plant needs the piston motion ahead: preview_motion=True")
+        expect = N_OBS + P * (3 if preview_motion else 1)
+        if self.obs_dim != expect:
             raise ValueError(
-                f"the env's observation has {self.obs_dim} entries; mpc with preview {P} expects "
-                f"{N_OBS + P * (3 if motion else 1)} (8, then F*{', x, ẋ' if motion else ''} at 1 … {P} samples ahead)"
+                f"the env's observation has {self.obs_dim} entries; mpc with preview {P} expects {expect} "
+                f"(8, then F*{', x, ẋ' if preview_motion else ''} at 1 … {P} samples ahead)"
             )
-        self._scale = np.concatenate([self._scale, preview_scales(interface.scales, P, motion)])
+        self._scale = np.concatenate([self._scale, preview_scales(interface.scales, P, preview_motion)])
         self._ref = slice(N_OBS, N_OBS + N)
         self._xs, self._vs = slice(N_OBS + P, N_OBS + 2 * P), slice(N_OBS + 2 * P, N_OBS + 3 * P)
         # state layout
@@ -207,8 +213,6 @@ class MpcPolicy(ObservationPolicy):
             )
         ts = interface.ts
         current = interface.action_unit == "A"
-        if current and not cfg.preview_motion:
-            raise ValueError("mpc on a current-driven plant needs the piston motion ahead: preview_motion=True")
         model = check_model(forward, ts, "forward", interface.action_high) if current else None
         if model is not None and not isinstance(model, GatedModel):
             raise ValueError(f"mpc needs the gated forward model (current-independent memory), got {model!r}")
@@ -216,7 +220,18 @@ class MpcPolicy(ObservationPolicy):
         observer = ExtendedStateObserver.bandwidth(interface.linear_params, ts, omega_o)
         steps = min(int(round(horizon / ts)), P)
         steps -= steps % block
-        return cls(interface, observer, P, model, block, steps or block, regularization, iterations, smoothing)
+        return cls(
+            interface,
+            observer,
+            P,
+            model,
+            block,
+            steps or block,
+            regularization,
+            iterations,
+            smoothing,
+            cfg.preview_motion,
+        )
 
     @property
     def compute_per_sample_us(self) -> float:
@@ -318,3 +333,16 @@ class MpcPolicy(ObservationPolicy):
         plan[:] = q
         self.solve_seconds += time.perf_counter() - tic
         self.solves += 1
+
+
+#: the preview the registered ``mpc`` runs with: 20 ms at the default 0.1 ms sample time
+MPC_PREVIEW = 200
+
+register_policy(
+    "mpc",
+    MpcPolicy,
+    family="controllers",
+    default=False,
+    env_kwargs={"preview": MPC_PREVIEW},
+    description="receding-horizon MPC on the identified model with 20 ms of reference and motion preview",
+)

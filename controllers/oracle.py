@@ -30,6 +30,7 @@ solution, quantised exactly as the env will apply it (float32 actions), so the e
 
 from __future__ import annotations
 
+import hashlib
 import time
 from dataclasses import dataclass
 from typing import Any
@@ -39,6 +40,7 @@ from scipy.optimize import Bounds, minimize
 from scipy.signal import lfilter
 from threadpoolctl import threadpool_limits
 
+from controllers.registry import register_policy
 from mr_env.metrics import window_mask
 from mr_env.plants.linear_block import LinearBlockParams, discrete_tf, zoh_discretize
 
@@ -130,6 +132,7 @@ class LimitProblem:
         self.rho = float(rho)
         self.inv_is = 1.0 / float(current_scale)
         ys, vs = (float(s) for s in scales)
+        self.scales = (ys, vs)
         if self.memory is not None:
             # w = v_s a0 + y_s (a1 c + a2 c²), with the variation folded into the coefficients once
             self._b0 = vs * self.memory[:, 0]
@@ -138,6 +141,15 @@ class LimitProblem:
         Ad, Bd = zoh_discretize(linear.A, linear.B, ts)
         self.num, self.den = discrete_tf(Ad, Bd[:, 0], linear.gain)
         self._n_counted = float(self.weight.sum())
+
+    def fingerprint(self) -> bytes:
+        """A digest of everything the solution depends on (equal problems, equal digests)."""
+        h = hashlib.sha256()
+        for a in (self.reference, self.delta, self.weight, self.memory if self.memory is not None else np.zeros(0)):
+            h.update(np.ascontiguousarray(a).tobytes())
+        h.update(np.array([self.low, self.high, self.rho, self.inv_is, *self.num, *self.den]).tobytes())
+        h.update(np.array(self.scales).tobytes())
+        return h.digest()
 
     @property
     def n_steps(self) -> int:
@@ -343,6 +355,7 @@ class OraclePolicy:
         #: True where the replay is the plant's limit, False where it is a model-optimal replay (a mismatched plant)
         self.is_bound = self.model is None
         self.solutions: dict[int, LimitSolution] = {}
+        self._cache: dict[bytes, tuple[np.ndarray, LimitSolution]] = {}
         self._actions: np.ndarray | None = None
 
     @classmethod
@@ -355,14 +368,23 @@ class OraclePolicy:
         n, T = int(getattr(base, "num_envs", 1)), base.n_steps
         if self._actions is None or self._actions.shape != (n, T):
             self._actions = np.zeros((n, T), dtype=np.float32)
+        ep = base.episode
+        hidden = getattr(ep, "hidden_current", None)
         for r in rows:
             problem = episode_problem(self.env, int(r), self.settle, self.model)
-            sol = problem.solve(maxiter=self.maxiter)
+            key = problem.fingerprint()
+            if key in self._cache:  # rows of one deterministic scenario are the same problem: solve it once
+                self._actions[r], self.solutions[int(r)] = self._cache[key]
+                continue
+            # a reachable reference is the plant's response to a hidden current: start there (its limit is 0)
+            start = hidden[r] if hidden is not None and base.plant.action_unit == "A" else None
+            sol = problem.solve(start=start, maxiter=self.maxiter)
             # what the env will apply: the float32 action's current, and the force and errors that gives
             self._actions[r], applied = quantise_action(self.env, sol.action)
             self.solutions[int(r)] = problem.solution(
                 applied, sol.iterations, sol.evaluations, sol.seconds, sol.converged, sol.message
             )
+            self._cache[key] = (self._actions[r].copy(), self.solutions[int(r)])
 
     def predict(
         self,
@@ -384,3 +406,13 @@ class OraclePolicy:
         action = self._actions[np.arange(n), np.minimum(k, T - 1)].reshape(n, 1)
         k += 1
         return (action[0] if single else action), k
+
+
+register_policy(
+    "oracle",
+    OraclePolicy,
+    family="limits",
+    bound=True,
+    description="the limit: the best current sequence with the episode known (non-causal bound; on the rig a "
+    "model-optimal replay)",
+)

@@ -36,6 +36,11 @@ class PolicyEntry:
     family: str
     default: bool
     description: str = ""
+    #: env arguments the policy needs beyond the scenario's (e.g. ``{"preview": 200}``): the harness runs it in
+    #: an env made with them
+    env_kwargs: dict[str, Any] | None = None
+    #: a non-causal bound (reported beside the controllers, never ranked as one)
+    bound: bool = False
 
 
 _REGISTRY: dict[str, PolicyEntry] = {}
@@ -48,6 +53,8 @@ def register_policy(
     family: str,
     default: bool = True,
     description: str = "",
+    env_kwargs: dict[str, Any] | None = None,
+    bound: bool = False,
 ) -> Any:
     """Register ``build`` (env -> policy, or a class with ``from_env``) under ``name``.
 
@@ -65,7 +72,9 @@ def register_policy(
         old = _REGISTRY.get(name)
         if old is not None and _origin(old.build) != _origin(builder):
             raise ValueError(f"policy {name!r} is already registered (family {old.family}, {_origin(old.build)})")
-        _REGISTRY[name] = PolicyEntry(name, builder, family, bool(default), description)
+        _REGISTRY[name] = PolicyEntry(
+            name, builder, family, bool(default), description, dict(env_kwargs) if env_kwargs else None, bool(bound)
+        )
         return obj
 
     if build is None:

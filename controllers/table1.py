@@ -14,7 +14,9 @@ Every number comes from the user-facing loop — ``gymnasium.make`` + ``policy.p
 * ``eso-bandwidth``: ESO-SMC with the bandwidth ESO (defaults of :mod:`controllers.eso_smc`);
 * ``eso-bandwidth-td``: as ``eso-bandwidth`` but F*', F*'' from the tracking differentiator (not in the default
   set; ``--controllers`` adds it);
-* ``pid``: the PID baseline (:mod:`controllers.pid`, pole placement at ω = ``--pid-omega``).
+* ``pid``: the PID baseline (:mod:`controllers.pid`, pole placement at ω = ``--pid-omega``);
+* ``mpc-preview``: :class:`controllers.mpc.MpcPolicy` with 2 ms of reference preview (the env's ``preview=20``):
+  with F* known ahead the corner of the triangle is no longer a surprise.
 
 With the defaults ``eso-bandwidth`` is at or below the paper in every cell except the triangle's
 maximum (1.21 N vs 0.402 N): that maximum is the transient at a corner, where F*' reverses by 16 kN/s
@@ -51,13 +53,18 @@ SIGNAL_TITLES = {
     "composite": "Composite sinusoidal",
     "triangle": "Triangular wave",
 }
-CONTROLLERS = ("eso-paper", "eso-bandwidth", "eso-bandwidth-td", "pid")
-DEFAULT_CONTROLLERS = ("eso-paper", "eso-bandwidth", "pid")
+CONTROLLERS = ("eso-paper", "eso-bandwidth", "eso-bandwidth-td", "pid", "mpc-preview")
+DEFAULT_CONTROLLERS = ("eso-paper", "eso-bandwidth", "pid", "mpc-preview")
+#: the reference preview ``mpc-preview`` reads (samples: 2 ms at the default 0.1 ms)
+MPC_PREVIEW = 20
+#: env arguments a controller needs beyond the protocol's
+CONTROLLER_ENV = {"mpc-preview": {"preview": MPC_PREVIEW, "preview_motion": False}}
 CONTROLLER_TITLES = {
     "eso-paper": "ESO-SMC with the paper's printed ESO gains",
     "eso-bandwidth": "ESO-SMC with the bandwidth ESO",
     "eso-bandwidth-td": "ESO-SMC with the bandwidth ESO and a tracking differentiator",
     "pid": "PID",
+    "mpc-preview": "MPC with 2 ms of reference preview (F* known ahead, as on a test machine)",
 }
 ENV_ID = "MRDamperForceTracking-v0"
 
@@ -96,6 +103,13 @@ def make_policy(name: str, env: Any, args: argparse.Namespace) -> Any:
 
     if name == "pid":
         return PidPolicy.from_env(env, omega=args.pid_omega)
+    if name == "mpc-preview":
+        from controllers.mpc import MpcPolicy
+
+        # one current value per sample over the whole preview: the linear block's problem is a small QP
+        return MpcPolicy.from_env(
+            env, omega_o=args.omega_o, block=1, horizon=MPC_PREVIEW * args.ts, smoothing=0.0, regularization=1e-6
+        )
     smc = dict(c=args.c, m=args.m, eps=args.eps, switching=args.switching, phi=args.phi)
     if name == "eso-paper":
         return EsoSmcPolicy.from_env(env, gains="paper", **smc)
@@ -192,7 +206,13 @@ def evaluate(args: argparse.Namespace) -> tuple[dict[str, Any], dict[tuple[str, 
     runs = [(s, c) for s in args.signals for c in args.controllers]
     for signal, name in tqdm(runs, desc="table1", unit="run", disable=args.no_progress, file=sys.stderr):
         env = gym.make(
-            ENV_ID, plant="linear", reference=signal, disturbance=args.disturbance, ts=args.ts, duration=args.duration
+            ENV_ID,
+            plant="linear",
+            reference=signal,
+            disturbance=args.disturbance,
+            ts=args.ts,
+            duration=args.duration,
+            **CONTROLLER_ENV.get(name, {}),
         )
         policy = make_policy(name, env, args)
         results["controllers"].setdefault(name, describe_policy(name, policy))
@@ -228,7 +248,16 @@ def shortfalls(results: dict[str, Any], name: str) -> list[str]:
 def describe_policy(name: str, policy: Any) -> dict[str, Any]:
     """Title and gains of a controller, for the JSON report."""
     out: dict[str, Any] = {"title": CONTROLLER_TITLES[name]}
-    if hasattr(policy, "observer"):
+    if hasattr(policy, "horizon"):  # the MPC
+        out.update(
+            preview_samples=policy.preview,
+            horizon_samples=policy.horizon,
+            block_samples=policy.block,
+            smoothing=policy.smoothing,
+            regularization=policy.regularization,
+            observer_gain=policy.observer.gain.tolist(),
+        )
+    elif hasattr(policy, "law"):
         obs = policy.observer
         g = policy.law.gains
         out.update(

@@ -1,0 +1,117 @@
+"""The env's preview option and the MPC that reads it (controllers.mpc)."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from scipy.optimize import lsq_linear
+
+import mr_env  # noqa: F401
+from controllers.eso_smc import EsoSmcPolicy
+from controllers.mpc import MpcPolicy, box_least_squares
+from controllers.oracle import OraclePolicy
+from controllers.registry import make_policy, policy_entry
+from mr_env.env import OBS
+from mr_env.rollout import episode_metrics, run_policy
+
+ENV = "MRDamperForceTracking-v0"
+
+
+# ---- preview ---------------------------------------------------------------------------------------
+def test_default_observation_is_unchanged():
+    env = gym.make(ENV)
+    assert env.observation_space.shape == (len(OBS),)
+
+
+def test_preview_entries_are_the_future_reference_and_motion():
+    env = gym.make(ENV, preview=(1, 5, 40), duration=0.01)
+    obs, _ = env.reset(seed=0)
+    assert obs.shape == (8 + 9,) and env.observation_space.contains(obs)
+    ep, s = env.unwrapped.episode, env.unwrapped.obs_scales
+    T = env.unwrapped.n_steps
+    for k in range(T):
+        idx = np.minimum(k + np.array([1, 5, 40]), T)  # clamped at the last sample
+        expect = np.concatenate(
+            [ep.reference[0, idx] / s.force, ep.x[0, idx] / s.displacement, ep.v[0, idx] / s.velocity]
+        )
+        np.testing.assert_array_equal(obs[8:], expect.astype(np.float32))
+        obs, *_ = env.step(np.array([0.2], np.float32))
+
+
+def test_preview_rows_equal_the_single_env():
+    kwargs = {"preview": 30, "excitation": "road", "reference": "reachable", "duration": 0.02}
+    venv = gym.make_vec(ENV, num_envs=3, **kwargs)
+    env = gym.make(ENV, **kwargs)
+    ov, _ = venv.reset(seed=4)
+    o, _ = env.reset(seed=5)
+    np.testing.assert_array_equal(ov[1], o)
+    for _ in range(venv.unwrapped.n_steps + 1):
+        a = np.array([0.3], np.float32)
+        ov, *_ = venv.step(np.repeat(a[None], 3, 0))
+        if env.unwrapped._k < env.unwrapped.n_steps:
+            o, *_ = env.step(a)
+            np.testing.assert_array_equal(ov[1], o)
+
+
+def test_preview_without_motion_and_bad_values():
+    env = gym.make(ENV, preview=4, preview_motion=False)
+    assert env.observation_space.shape == (12,)
+    for bad in (-1, [0, 2], [1.5], "ab", []):
+        with pytest.raises(ValueError, match="preview"):
+            gym.make(ENV, preview=bad)
+
+
+# ---- the box-constrained least squares ---------------------------------------------------------------
+def test_box_least_squares_matches_scipy():
+    rng = np.random.default_rng(0)
+    for _ in range(30):
+        A = rng.normal(size=(40, 12))
+        b = rng.normal(size=40) * 3
+        q = box_least_squares(A.T @ A, A.T @ b, 0.0, 1.0, rng.uniform(0, 1, 12))
+        ref = lsq_linear(A, b, bounds=(0.0, 1.0)).x
+        assert np.sum((A @ q - b) ** 2) == pytest.approx(np.sum((A @ ref - b) ** 2), rel=1e-8)
+        assert np.all((q >= 0) & (q <= 1))
+
+
+# ---- mpc -------------------------------------------------------------------------------------------
+def test_mpc_needs_the_preview():
+    with pytest.raises(ValueError, match="preview=P"):
+        MpcPolicy.from_env(gym.make(ENV))
+    with pytest.raises(ValueError, match="preview=P"):
+        MpcPolicy.from_env(gym.make(ENV, preview=(1, 2, 4)))
+    with pytest.raises(ValueError, match="preview_motion"):
+        MpcPolicy.from_env(gym.make(ENV, preview=20, preview_motion=False))
+    with pytest.raises(ValueError, match="block"):
+        MpcPolicy.from_env(gym.make(ENV, preview=20), block=30)
+    assert policy_entry("mpc").env_kwargs == {"preview": 200}
+
+
+def test_mpc_is_near_the_limit_on_the_hammerstein_plant():
+    venv = gym.make_vec(ENV, num_envs=1, preview=200, duration=0.5)
+    mpc = episode_metrics(run_policy(venv, make_policy("mpc", venv)), 0.1, 1.0)[0]["rmse"]
+    oracle = episode_metrics(run_policy(venv, OraclePolicy(venv)), 0.1, 1.0)[0]["rmse"]
+    cascade = episode_metrics(run_policy(venv, make_policy("cascade", venv)), 0.1, 1.0)[0]["rmse"]
+    assert oracle <= mpc <= 1.15 * oracle < cascade
+
+
+def test_mpc_on_the_linear_block_tracks_with_preview():
+    venv = gym.make_vec(ENV, num_envs=1, plant="linear", reference="triangle", preview=100, duration=0.3)
+    mpc = episode_metrics(run_policy(venv, MpcPolicy.from_env(venv, horizon=0.01)), 0.1, None)[0]
+    eso_smc = episode_metrics(run_policy(venv, EsoSmcPolicy.from_env(venv)), 0.1, None)[0]
+    assert mpc["max_error"] < 0.5 * eso_smc["max_error"] and mpc["rmse"] < eso_smc["rmse"]
+
+
+def test_mpc_rows_are_independent_and_restart():
+    kwargs = {"preview": 50, "excitation": "road", "duration": 0.05}
+    venv = gym.make_vec(ENV, num_envs=2, **kwargs)
+    both = run_policy(venv, MpcPolicy.from_env(venv, horizon=0.005))
+    one = gym.make_vec(ENV, num_envs=1, **kwargs)
+    policy = MpcPolicy.from_env(one, horizon=0.005)
+    first = run_policy(one, policy, seed=1)
+    np.testing.assert_allclose(first.force[:, 0], both.force[:, 1], rtol=0, atol=1e-9)
+    again = run_policy(one, policy, seed=1)  # a new episode: episode_start rebuilds the state
+    np.testing.assert_array_equal(again.force, first.force)
+    with pytest.raises(ValueError, match="NaN"):
+        obs, _ = one.reset(seed=0)
+        policy.predict(np.full_like(obs, np.nan))
