@@ -33,9 +33,11 @@ def test_table_smoke(bench, tmp_path, capsys):
     data = json.loads(out.read_text())
     (row,) = data["rows"]
     assert row["scenario"] == "hammerstein/sine/sine-0.131/paper/none"
-    assert set(row["rmse"]) == {"cascade", *bench.BASELINES, *bench.VARIANTS}
+    assert set(row["rmse"]) == {"cascade", *bench.BASELINES, *bench.VARIANTS, bench.LIMIT}
+    assert row["rmse"][bench.LIMIT] < row["rmse"]["cascade"]  # the limit bounds every policy on this plant
+    assert row["ratio_to_limit"]["cascade"] == pytest.approx(row["rmse"]["cascade"] / row["rmse"][bench.LIMIT])
     assert row["lost"] == (row["rmse"]["cascade"] > row["rmse"][row["best_baseline"]])
-    assert "≤ 40 N" in row["targets"]
+    assert any(name.endswith("× limit ≤ 1.4") for name in row["targets"])
     assert "scenarios lost to a baseline" in capsys.readouterr().out
 
 
