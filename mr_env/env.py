@@ -342,7 +342,7 @@ class MRDamperForceTrackingEnv(PlantActionMap, gym.Env):
         self.episode = cfg.make_episodes(self.plant, 1)
         ep = self.episode
         # 1-D views of row 0 for render() (the arrays are refilled in place at every reset)
-        self._ref, self._ref_raw = ep.reference[0], ep.reference_raw[0]
+        self._ref, self._ref_raw = ep.views["reference"][0], ep.views["reference_raw"][0]
         self._step_plant = getattr(self.plant, "step_scalar", None) or self._step_batched
         self._memory: tuple[list[float], ...] | None = None  # the plant's memory of this episode (see reset)
         self._f: dict[str, list[float]] = {}  # this episode's series as floats (see reset)
@@ -354,6 +354,7 @@ class MRDamperForceTrackingEnv(PlantActionMap, gym.Env):
         self._row = np.zeros(1, dtype=int)
         self._renderer = None
         self._k = -1  # step() before reset() is an error
+        self._valid = self._due = 0  # samples of the episode in self._f; the step that needs more
 
     # ---- Gymnasium API ------------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
@@ -363,10 +364,15 @@ class MRDamperForceTrackingEnv(PlantActionMap, gym.Env):
         self.plant.reset(self._row, None if ep.plant_scales is None else ep.plant_scales[self._row])
         # The step reads this episode's row as Python floats: indexing a list and float arithmetic cost a
         # fraction of NumPy scalars' (the same IEEE operations, so bitwise what the vector env computes).
-        # A series shared by every episode (a deterministic component's) is converted once.
+        # A series shared by every episode (a deterministic component's) is converted once; one evaluated a
+        # window at a time (mr_env.episode) as far as it is final, and extended as the steps reach its end.
+        self._valid, self._k = 0, 0
         for name in _STEP_SERIES + (MEMORY if ep.has_memory else ()):
-            if (name != "noise" or self.force_noise_std) and not (name in ep.shared_series and name in self._f):
-                self._f[name] = getattr(ep, name)[0].tolist()
+            if name in ep.per_row:
+                self._f[name] = []
+            elif (name != "noise" or self.force_noise_std) and not (name in ep.shared_series and name in self._f):
+                self._f[name] = ep.views[name][0].tolist()
+        self._extend()
         if ep.has_memory:
             self._memory = (self._f["a0"], self._f["a1"], self._f["a2"])
         self._force = float(self.plant.force[0])
@@ -385,6 +391,8 @@ class MRDamperForceTrackingEnv(PlantActionMap, gym.Env):
             raise RuntimeError("call reset() before step()")
         if k >= self.n_steps:
             raise RuntimeError("episode is over (truncated); call reset() before step()")
+        if k >= self._due:
+            self._extend()
         a = _action_value(action)
         if a > 1.0:
             a = 1.0
@@ -438,6 +446,17 @@ class MRDamperForceTrackingEnv(PlantActionMap, gym.Env):
         return self._renderer.draw(self.t_grid[sl], traces, actions, title=title)
 
     # ---- helpers ------------------------------------------------------------------------------------
+    def _extend(self) -> None:
+        """Evaluate the episode's next window if the step needs it and append its final samples to the
+        step's lists (``self._due``: the step that needs the next one)."""
+        ep, old = self.episode, self._valid
+        ep.advance(self._row + max(self._k, 0))
+        new = self._valid = int(ep.valid[0])
+        for name in ep.per_row:
+            if name in self._f:
+                self._f[name].extend(ep.views[name][0, old:new].tolist())
+        self._due = new - 1 if new < self.n_steps + 1 else self.n_steps + 1
+
     def _step_batched(self, u: float, delta: float, x0: float, v0: float, x1: float, v1: float) -> float:
         """Fallback for plants without ``step_scalar``."""
         f = self.plant.step(
@@ -480,7 +499,7 @@ class MRDamperForceTrackingEnv(PlantActionMap, gym.Env):
             "action_physical": float(self._action_physical),
             "x": f["x"][k],
             "v": f["v"][k],
-            "infeasible_fraction": float(self.episode.infeasible[0]),
+            "infeasible_fraction": float(self.episode.infeasible_so_far[0]),
         }
 
 

@@ -1,9 +1,19 @@
 """Per-episode signals of a batch of envs: reference (raw and feasible), δ, piston motion, plant scales.
 
-Everything an episode needs that does not depend on the controller is drawn at reset, on the whole time
-grid, so a step only indexes arrays. The single env (a batch of one) and the vector env (a batch of
-``num_envs``) share this code, which is what makes row ``i`` of a vector env seeded ``s + i`` identical
-to a single env seeded ``s + i``: each row draws from its own generator in the same order —
+Everything an episode needs that does not depend on the controller is drawn at reset from the row's
+generator; its series are then evaluated a *window* at a time on the time grid, ahead of the steps
+(:meth:`EpisodeSignals.advance`), so a reset costs the first window, not the whole episode, and a step only
+indexes arrays. The windows give bitwise the numbers of one evaluation over the whole grid (window starts
+are multiples of :data:`WINDOW_ALIGN` samples, where a BLAS product's blocking is the whole grid's; the
+recurrences — the plant's memory, the coil lag, G(s) — carry their states from window to window; the
+central differences of the band and the reachable reference look :data:`LOOKAHEAD` samples ahead). Reading
+a series from outside (``episode.reference``, ``episode.infeasible``, …) first evaluates the rest of the
+episode, so those arrays always hold the whole episode. A plant whose band is an offline response that
+cannot be split (``"rig"``, the Elman model) evaluates its episodes in one window at reset.
+
+The single env (a batch of one) and the vector env (a batch of ``num_envs``) share this code, which is
+what makes row ``i`` of a vector env seeded ``s + i`` identical to a single env seeded ``s + i``: each row
+draws from its own generator in the same order —
 
     reference.reset(rng), disturbance.reset(rng), excitation.reset(rng), plant variation, load-cell noise,
     the plant's parameter factors (a plant with ``n_param_factors`` > 0: ``plant="rig"`` with a perturbation).
@@ -25,8 +35,9 @@ not projected.
 The plant's memory and shared series
 ------------------------------------
 The gated Hammerstein plant's memory (its hysteresis units) does not depend on the current: it is run over
-the episode here, with the band that needs it anyway, and kept as the coefficients of w = a0 + a1 c + a2 c²
-(:data:`MEMORY`), so a step is the coil lag, a quadratic and G(s) (bitwise the full model's step). A series
+the episode here, a window ahead of the steps, with the band that needs it anyway (two constant-current
+outputs and two G(s) states per row), and kept as the coefficients of w = a0 + a1 c + a2 c² (:data:`MEMORY`),
+so a step is the coil lag, a quadratic and G(s) (bitwise the full model's step). A series
 a deterministic component gives (the paper's sine reference, δ or motion), and a band from deterministic
 motion and δ, is the same for every row and episode: it is stored once, exposed as a read-only broadcast
 view (:attr:`EpisodeSignals.shared_series`) and computed at the first reset only.
@@ -57,12 +68,6 @@ SERIES = (
     "v",
     "noise",
 )
-
-
-def _derivatives(y: np.ndarray, ts: float) -> tuple[np.ndarray, np.ndarray]:
-    """Central-difference first and second derivatives along the last axis (one-sided at the ends)."""
-    dy = np.gradient(y, ts, axis=-1)
-    return dy, np.gradient(dy, ts, axis=-1)
 
 
 #: The plant's memory along the episode (gated Hammerstein plant, :meth:`HammersteinPlant.memory`): the
@@ -119,10 +124,62 @@ def warn_motion_range(plant: Any, v: np.ndarray) -> None:
     )
 
 
+#: Raw samples a reset evaluates per row (its first window), and the most a later window evaluates: windows
+#: grow from the first to the largest (an episode of 15 000 samples takes 7).
+WINDOW_FIRST = 256
+WINDOW_MAX = 4096
+#: Window starts are multiples of this (samples): the road's sum of sines is a BLAS product whose rounding
+#: depends on a sample's place in the kernel's blocks, which aligned starts keep the whole grid's.
+WINDOW_ALIGN = 64
+#: Samples the evaluated series run ahead of the final ones: the central differences of the band and the
+#: reachable reference (F*'' at t_k needs F* at t_{k+2}).
+LOOKAHEAD = 2
+
+
+def _central(f: np.ndarray, a: int, b: int, ts: float, T: int, off: int = 0) -> np.ndarray:
+    """Central differences of ``f`` along its last axis at the samples a … b - 1 of a grid of T + 1 samples
+    ``ts`` apart, one-sided at the grid's ends: ``np.gradient``'s numbers, bitwise. ``f[..., j - off]``
+    holds sample j for j in [a - 1, b] ∩ [0, T]."""
+    out = np.empty((*f.shape[:-1], b - a))
+    i0, i1 = max(a, 1), min(b, T)
+    if i1 > i0:
+        out[..., i0 - a : i1 - a] = (f[..., i0 + 1 - off : i1 + 1 - off] - f[..., i0 - 1 - off : i1 - 1 - off]) / (
+            2.0 * ts
+        )
+    if a == 0:
+        out[..., 0] = (f[..., 1 - off] - f[..., -off]) / ts
+    if b == T + 1:
+        out[..., -1] = (f[..., T - off] - f[..., T - 1 - off]) / ts
+    return out
+
+
+def _rates(f: np.ndarray, a: int, b: int, ts: float, T: int, off: int) -> tuple[np.ndarray, np.ndarray]:
+    """First and second central differences (:func:`_central`, twice) at samples a … b - 1 from ``f`` holding
+    the samples [a - 2, b + 2) ∩ [0, T] (``f[..., j - off]`` is sample j)."""
+    a1, b1 = max(a - 1, 0), min(b + 1, T + 1)
+    d1 = _central(f, a1, b1, ts, T, off)
+    return d1[..., a - a1 : b - a1], _central(d1, a, b, ts, T, a1)
+
+
+def _completing(name: str) -> property:
+    def get(self: EpisodeSignals) -> np.ndarray:
+        if name not in self.views:
+            raise AttributeError(f"this episode has no series {name!r} (series: {', '.join(self.views)})")
+        self.complete()
+        return self.views[name]
+
+    return property(get, doc=f"The series {name!r} of the whole episode, (n, T + 1) (evaluates what is left).")
+
+
 class EpisodeSignals:
     """The episode signals of ``n`` rows on the grid ``t`` (s): arrays ``(n, T + 1)`` named in :data:`SERIES`
     (N, N/s, N/s², m, m/s), plus ``scales`` (n, 2) and ``infeasible`` (n,), the fraction of samples where
     the raw reference lay outside the band.
+
+    The series are evaluated a window at a time (see the module docstring): :attr:`views` holds them as
+    they are, valid for row r on the samples ``[0, valid[r])``; :meth:`advance` evaluates the next windows
+    of the rows whose steps need them; the attributes named after the series (``reference``, ``x``, …,
+    ``infeasible``, ``hidden_current``) evaluate the rest of the episode first.
 
     Args:
         t: the time grid (T + 1,), s.
@@ -163,8 +220,10 @@ class EpisodeSignals:
                 "('hammerstein' or 'rig'); this plant has none"
             )
         self.feasible = bool(feasible) and self.has_band and not self.reachable
-        #: the plant's memory is run ahead over the episode at reset: a step reads a0, a1, a2
+        #: the plant's memory is run ahead of the steps: a step reads a0, a1, a2
         self.has_memory = self.has_band and bool(getattr(plant, "has_memory", False))
+        #: series evaluated a window at a time (else an episode is one window: an offline response from rest)
+        self.windowed = not self.has_band or self.has_memory
         check_episode_memory(t.size, n)
         self.components = [self._per_row(c) for c in (reference, disturbance, excitation)]
         self._shared: dict[int, tuple[np.ndarray, ...]] = {}
@@ -196,67 +255,102 @@ class EpisodeSignals:
         #: series the same for every row and every episode: one row, exposed as a read-only broadcast view
         #: (computed once; a reset does not copy it to every row)
         self.shared_series = frozenset(shared)
+        names = SERIES + (MEMORY if self.has_memory else ())
+        #: the series a window evaluates per row (the rest are shared, or drawn whole at reset: the noise)
+        self.per_row = tuple(k for k in names if k not in shared and k != "noise")
         self._base: dict[str, np.ndarray] = {}
-        for name in SERIES + (MEMORY if self.has_memory else ()):
+        #: the series as (n, T + 1) views, valid for row r on [0, valid[r]) (see the class docstring)
+        self.views: dict[str, np.ndarray] = {}
+        for name in names:
             # Stored time-major, exposed as (n, T + 1) views: a vector-env step reads one contiguous row
             # of n values per signal instead of n values a whole episode apart (cache misses).
             base = np.zeros((t.size, 1 if name in shared else n))
             self._base[name] = base
-            setattr(self, name, np.broadcast_to(base.T, (n, t.size)) if name in shared else base.T)
-        self._fixed_done = False  # the shared band and reference have been computed
+            self.views[name] = np.broadcast_to(base.T, (n, t.size)) if name in shared else base.T
+        if self.reachable:
+            self._base["hidden_current"] = np.zeros((t.size - 1, n))
+            self.views["hidden_current"] = self._base["hidden_current"].T
+        self._shared_done = False  # the shared series have been computed
         self._fixed_infeasible = 0.0
         self.scales = np.ones((n, 2))
-        self.infeasible = np.zeros(n)
-        self.hidden_current = np.zeros((n, t.size - 1)) if self.reachable else None
+        #: per row: samples [0, valid) final, [0, raw) evaluated, and the raw reference's samples outside the
+        #: band among the final ones
+        self.valid = np.zeros(n, dtype=int)
+        self._raw = np.zeros(n, dtype=int)
+        self._outside = np.zeros(n, dtype=int)
+        #: the fraction of the final samples where the raw reference lay outside the band (the episode's
+        #: once it is evaluated to its end: :attr:`infeasible`)
+        self.infeasible_so_far = np.zeros(n)
+        # states carried from window to window: the memory's units, the hidden current's coil lag, and G(s)
+        # under 0 A, I_max and the hidden current
+        run_memory = self.has_memory and "a0" not in shared
+        self._memory_state = np.zeros((n, int(plant.memory_size))) if run_memory else None
+        self._lag = np.zeros((1, n))
+        self._block = np.zeros((3, 2, n))
 
-    def _put(self, name: str, sel: Any, value: Any, stop: int | None = None) -> None:
-        """Write ``value`` — (m, T + 1), or one (T + 1,) row (or a scalar) for every row — into the series
-        ``name`` for the rows ``sel``, samples ``:stop``; a shared series keeps its one row."""
+    # ---- storage --------------------------------------------------------------------------------------
+    def _put(self, name: str, sel: Any, value: Any, start: int, stop: int) -> None:
+        """Write ``value`` — (m, w), or one (w,) row (or a scalar) for every row — into the series ``name``
+        for the rows ``sel`` (a slice or int indices), samples [start, stop); a shared series keeps its one
+        row."""
         base = self._base[name]
+        v = np.asarray(value)
         if name in self.shared_series:
-            v = np.asarray(value)
-            base[:stop, 0] = v if v.ndim < 2 else v[0]
+            base[start:stop, 0] = v if v.ndim < 2 else v[0]
         else:
-            base.T[sel, :stop] = value
+            base[start:stop, sel] = v.T if v.ndim == 2 else (v[:, None] if v.ndim == 1 else v)
 
-    def _get(self, name: str, sel: Any) -> np.ndarray:
-        """The series ``name`` for the rows ``sel``: its one row (T + 1,) if shared, else (m, T + 1); writable,
-        and a view except for rows given by index (then write it back with :meth:`_put`)."""
+    def _get(self, name: str, sel: Any, start: int, stop: int) -> np.ndarray:
+        """The series ``name`` for the rows ``sel``, samples [start, stop): its one row (w,) if shared, else
+        (m, w) (a view for a slice of rows, a copy for int indices)."""
         base = self._base[name]
-        return base[:, 0] if name in self.shared_series else base.T[sel]
+        return base[start:stop, 0] if name in self.shared_series else base[start:stop, sel].T
 
     def _per_row(self, component: Any) -> list[Any]:
         if getattr(component, "random", True):
             return [component] + [copy.deepcopy(component) for _ in range(self.n - 1)]
         return [component] * self.n
 
-    def _evaluate(self, component: Any, what: str) -> tuple[np.ndarray, ...]:
-        """Evaluate a component on the grid (once for a deterministic shared one) and check the result."""
+    def _evaluate(self, component: Any, what: str, start: int = 0, stop: int | None = None) -> tuple[np.ndarray, ...]:
+        """Evaluate a component on the grid's samples [start, stop) (on the whole grid once for a deterministic
+        shared one) and check the result."""
         key = id(component)
-        if not getattr(component, "random", True) and key in self._shared:
-            return self._shared[key]
-        out = tuple(np.asarray(a, dtype=float) for a in component.evaluate(self.t))
+        deterministic = not getattr(component, "random", True)
+        if deterministic:
+            if key not in self._shared:
+                self._shared[key] = self._evaluate_checked(component, what, self.t)
+            return tuple(a[start:stop] for a in self._shared[key])
+        return self._evaluate_checked(component, what, self.t[start:stop])
+
+    @staticmethod
+    def _evaluate_checked(component: Any, what: str, t: np.ndarray) -> tuple[np.ndarray, ...]:
+        out = tuple(np.asarray(a, dtype=float) for a in component.evaluate(t))
         for i, arr in enumerate(out):
-            if arr.shape != self.t.shape or not np.all(np.isfinite(arr)):
+            if arr.shape != t.shape or not np.all(np.isfinite(arr)):
                 raise ValueError(
-                    f"{what} signal (output {i}) must give finite values shaped like t {self.t.shape}; "
-                    f"got shape {arr.shape}{' with NaN/inf' if arr.shape == self.t.shape else ''}"
+                    f"{what} signal (output {i}) must give finite values shaped like t {t.shape}; "
+                    f"got shape {arr.shape}{' with NaN/inf' if arr.shape == t.shape else ''}"
                 )
         if what == "excitation":
             check_motion(out[0], out[1], f"excitation {component!r}")
-        if not getattr(component, "random", True):
-            self._shared[key] = out
         return out
 
+    def _window_of(self, comps: list[Any], rows: np.ndarray, what: str, start: int, stop: int) -> list[np.ndarray]:
+        """The component outputs for ``rows`` on the samples [start, stop): (m, w) arrays, or (w,) for a shared
+        deterministic one."""
+        if not getattr(comps[rows[0]], "random", True):
+            return list(self._evaluate(comps[rows[0]], what, start, stop))
+        outs = [self._evaluate(comps[r], what, start, stop) for r in rows]
+        return [np.stack([o[i] for o in outs]) for i in range(len(outs[0]))]
+
+    # ---- episodes -------------------------------------------------------------------------------------
     def draw(self, rows: np.ndarray, rngs: list[np.random.Generator]) -> None:
-        """Draw new episodes for ``rows`` (int indices), row ``r`` from ``rngs[r]``."""
+        """Draw new episodes for ``rows`` (int indices), row ``r`` from ``rngs[r]``, and evaluate their first
+        window."""
         rows = np.asarray(rows, dtype=int)
-        # every row (a full reset): a slice keeps the time-major layout, where fancy indexing would copy
-        # whole episodes across it
-        sel: Any = slice(None) if rows.size == self.n and np.array_equal(rows, np.arange(self.n)) else rows
+        sel = self._selector(rows)
         refs, dists, excs = self.components
-        m = rows.size
-        noise = np.zeros((m, self.t.size)) if self.force_noise_std else None
+        noise = np.zeros((rows.size, self.t.size)) if self.force_noise_std else None
         for j, r in enumerate(rows):
             rng = rngs[r]
             for comp in (refs[r], dists[r], excs[r]):
@@ -268,33 +362,210 @@ class EpisodeSignals:
             if self.n_factors:
                 self.param_factors[r] = self.plant.draw_param_factors(rng)
         if noise is not None:
-            self._put("noise", sel, noise)
-        if self.reachable:
-            self.hidden_current[rows] = np.stack([refs[r].current(self.t[:-1], self.current_max) for r in rows])
-        elif not (self._fixed_done and "reference" in self.shared_series):  # (else computed, and projected, once)
-            ref = self._rows_of(refs, rows, "reference")
-            for name, value in zip(("reference_raw", "reference_rate", "reference_acc"), ref, strict=True):
-                self._put(name, sel, value)
-            self._put("reference", sel, ref[0])
-        self._put("delta", sel, self._rows_of(dists, rows, "disturbance")[0])
-        motion = self._rows_of(excs, rows, "excitation")[:2]
-        self._put("x", sel, motion[0])
-        self._put("v", sel, motion[1])
-        warn_motion_range(self.plant, motion[1])
-        self.infeasible[rows] = 0.0
-        if self.has_band:
-            self._bound(rows, sel)
-        else:
-            self._put("band_low", sel, -np.inf)
-            self._put("band_high", sel, np.inf)
+            self._put("noise", sel, noise, 0, self.t.size)
+        self._fill_shared()
+        self._outside[rows] = 0
+        if not self.per_row:  # every series is shared (or the noise, drawn whole)
+            self.valid[rows] = self._raw[rows] = self.t.size
+            self.infeasible_so_far[rows] = self._fixed_infeasible
+            return
+        self.valid[rows] = self._raw[rows] = 0
+        self.infeasible_so_far[rows] = 0.0
+        if self._memory_state is not None:
+            self._memory_state[rows] = 0.0
+        self._lag[:, rows] = 0.0
+        self._block[:, :, rows] = 0.0
+        self._generate(rows, sel, 0, self._window_end(0))
 
-    def _rows_of(self, comps: list[Any], rows: np.ndarray, what: str) -> list[np.ndarray]:
-        """The component outputs for ``rows``: (m, T + 1) arrays (time-major views), or (T + 1,) for a shared
-        deterministic one."""
-        if not getattr(comps[rows[0]], "random", True):
-            return list(self._evaluate(comps[rows[0]], what))
-        outs = [self._evaluate(comps[r], what) for r in rows]
-        return [np.stack([o[i] for o in outs], axis=1).T for i in range(len(outs[0]))]
+    def _selector(self, rows: np.ndarray) -> Any:
+        """Every row as a slice (keeps the time-major layout, where fancy indexing would copy), else ``rows``."""
+        return slice(None) if rows.size == self.n and np.array_equal(rows, np.arange(self.n)) else rows
+
+    def _window_end(self, start: int) -> int:
+        """The end of the window of raw samples that starts at ``start``."""
+        if not self.windowed:
+            return self.t.size
+        return min(start + min(max(WINDOW_FIRST, start), WINDOW_MAX), self.t.size)
+
+    def advance(self, k: np.ndarray) -> None:
+        """Evaluate the windows the rows at steps ``k`` (n,) need for their next step: every row r valid on at
+        least the samples [0, k[r] + 2) (or the whole episode)."""
+        self._fill(np.minimum(np.asarray(k) + LOOKAHEAD, self.t.size), self._window_end)
+
+    def complete(self) -> None:
+        """Evaluate every row's episode to its end."""
+        self._fill(np.full(self.n, self.t.size), lambda start: self.t.size)
+
+    def _fill(self, need: np.ndarray, end: Any) -> None:
+        """Evaluate windows (the one from raw sample s ends at ``end(s)``) until row r is valid on [0, need[r])."""
+        todo = self.valid < need
+        while todo.any():
+            for start in np.unique(self._raw[todo]):
+                rows = np.flatnonzero(todo & (self._raw == start))
+                self._generate(rows, self._selector(rows), int(start), end(int(start)))
+            todo = self.valid < need
+
+    def _generate(self, rows: np.ndarray, sel: Any, ra: int, r: int) -> None:
+        """Evaluate the rows ``rows`` (``sel`` indexes them) on the raw samples [ra, r); their final samples
+        go from [0, ra - 2) to [0, r - 2) ([0, T + 1) at the end)."""
+        T = self.t.size - 1
+        a = 0 if ra == 0 else ra - LOOKAHEAD
+        b = T + 1 if r == T + 1 else r - LOOKAHEAD
+        refs, dists, excs = self.components
+        shared = self.shared_series
+        if not self.reachable and "reference" not in shared:
+            y = self._window_of(refs, rows, "reference", ra, r)
+            for name, value in zip(("reference_raw", "reference_rate", "reference_acc"), y, strict=True):
+                self._put(name, sel, value, ra, r)
+            self._put("reference", sel, y[0], ra, r)
+        if "delta" not in shared:
+            self._put("delta", sel, self._window_of(dists, rows, "disturbance", ra, r)[0], ra, r)
+        if "x" not in shared:
+            x, v = self._window_of(excs, rows, "excitation", ra, r)[:2]
+            self._put("x", sel, x, ra, r)
+            self._put("v", sel, v, ra, r)
+            warn_motion_range(self.plant, v)
+        if self.has_band:
+            if ra == 0:  # the plant at rest at t_0
+                for name in ("band_low", "band_high") + (("reference_raw", "reference") if self.reachable else ()):
+                    self._put(name, sel, 0.0, 0, 1)
+            ka, kb = max(ra - 1, 0), r - 1  # the samples k whose forces F_{k+1} this window gives
+            if kb > ka:
+                force = self._forces(rows, sel, ka, kb)
+                if "band_low" not in shared:
+                    self._put("band_low", sel, np.minimum(force[0], force[1]), ka + 1, r)
+                    self._put("band_high", sel, np.maximum(force[0], force[1]), ka + 1, r)
+                if self.reachable:
+                    for name in ("reference_raw", "reference"):
+                        self._put(name, sel, force[2], ka + 1, r)
+            outside = self._finish(sel, a, b, project="reference" not in shared)
+            self._outside[rows] += outside
+            self.infeasible_so_far[rows] = self._outside[rows] / b
+        self.valid[rows] = b
+        self._raw[rows] = r
+
+    def _forces(self, rows: np.ndarray, sel: Any, ka: int, kb: int) -> list[np.ndarray]:
+        """The plant's forces F_{k+1} (m, kb - ka) for the samples k in [ka, kb) of the rows ``rows`` under 0 A,
+        I_max (and the hidden current), from the states the previous window left (from rest at ka = 0)."""
+        m = rows.size
+        w = kb - ka
+        currents: list[Any] = [0.0, self.current_max]
+        if self.reachable:
+            refs = self.components[0]
+            hidden = np.stack([refs[r].current(self.t[ka:kb], self.current_max) for r in rows], axis=1)
+            self._base["hidden_current"][ka:kb, sel] = hidden
+            currents.append(hidden)
+        # time-major (w, m); a shared series' one row serves every column
+        delta = self._get("delta", sel, ka, kb)
+        delta = np.broadcast_to(delta[:, None] if delta.ndim == 1 else delta.T, (w, m))
+        plant_scales = self.plant_scales
+        scales = None if plant_scales is None else plant_scales[rows]
+        if not self.has_memory:  # an offline response from rest over the whole episode (ka = 0, kb = T)
+            x, v = (self._get(k, sel, 0, kb + 1) for k in ("x", "v"))
+            x, v = (np.broadcast_to(q[:, None] if q.ndim == 1 else q.T, (kb + 1, m)) for q in (x, v))
+            n_cur = len(currents)
+            current = np.concatenate([np.full((w, m), c) if np.ndim(c) == 0 else c for c in currents], axis=1)
+            tile = lambda q: np.tile(q, (1, n_cur))  # noqa: E731 (time-major, one block per current)
+            scales = None if scales is None else np.tile(scales, (n_cur, 1))
+            force = self.plant.response(current, tile(x), tile(v), tile(delta), scales)[1:].T
+            return [force[j * m : (j + 1) * m] for j in range(n_cur)]
+        if self._memory_state is None:  # the rows share the motion, and its memory (computed once)
+            coef = np.stack([self._base[k][ka:kb] for k in MEMORY], axis=-1)
+        else:
+            state = self._memory_state[sel]
+            x1, v1 = (self._get(k, sel, ka + 1, kb + 1).T for k in ("x", "v"))
+            coef = self.plant.memory(x1, v1, state=state)
+            if not isinstance(sel, slice):
+                self._memory_state[sel] = state
+            for j, name in enumerate(MEMORY):
+                self._put(name, sel, coef[:, :, j].T, ka, kb)
+        out = []
+        for j, current in enumerate(currents):
+            block = self._block[j][:, sel]
+            lag = self._lag[:, sel] if j == 2 else None
+            force = self.plant.forced_from_memory(coef, current, delta, scales, ka, lag, block)
+            if not isinstance(sel, slice):
+                self._block[j][:, sel] = block
+                if lag is not None:
+                    self._lag[:, sel] = lag
+            out.append(force.T)
+        return out
+
+    def _finish(self, sel: Any, a: int, b: int, project: bool) -> np.ndarray:
+        """Make the samples [a, b) of the rows ``sel`` final: the reachable reference's rates, the reference
+        projected onto the band (``project``: where it is clipped, its rates are the band edge's); returns the
+        count of samples where the raw reference lay outside the band, per row."""
+        T, ts = self.t.size - 1, self.ts
+        lo2, hi2 = max(a - LOOKAHEAD, 0), min(b + LOOKAHEAD, T + 1)  # what the central differences read
+        if self.reachable:
+            rate, acc = _rates(self._get("reference", sel, lo2, hi2), a, b, ts, T, lo2)
+            self._put("reference_rate", sel, rate, a, b)
+            self._put("reference_acc", sel, acc, a, b)
+        raw = self._get("reference_raw", sel, a, b)
+        lo, hi = self._get("band_low", sel, a, b), self._get("band_high", sel, a, b)
+        outside_lo, outside_hi = raw < lo, raw > hi
+        if self.feasible and project:
+            self._put("reference", sel, np.clip(raw, lo, hi), a, b)
+            dref, ddref = self._get("reference_rate", sel, a, b), self._get("reference_acc", sel, a, b)
+            shape = np.broadcast_shapes(dref.shape, outside_lo.shape)
+            dref, ddref = np.array(np.broadcast_to(dref, shape)), np.array(np.broadcast_to(ddref, shape))
+            for mask, edge in zip((outside_lo, outside_hi), ("band_low", "band_high"), strict=True):
+                if mask.any():  # where the reference is clipped, its rates are the edge's
+                    d1, d2 = _rates(self._get(edge, sel, lo2, hi2), a, b, ts, T, lo2)
+                    np.copyto(dref, np.broadcast_to(d1, mask.shape), where=mask)
+                    np.copyto(ddref, np.broadcast_to(d2, mask.shape), where=mask)
+            self._put("reference_rate", sel, dref, a, b)
+            self._put("reference_acc", sel, ddref, a, b)
+        return np.count_nonzero(outside_lo | outside_hi, axis=-1)
+
+    def _fill_shared(self) -> None:
+        """Compute the series every row and episode shares, over the whole grid, once."""
+        if self._shared_done:
+            return
+        T = self.t.size - 1
+        shared = self.shared_series
+        refs, dists, excs = (c[0] for c in self.components)
+        full = slice(None)
+        if "reference_raw" in shared:
+            y = self._evaluate(refs, "reference")
+            self._put("reference_raw", full, y[0], 0, T + 1)
+            if "reference" in shared:
+                for name, value in zip(("reference", "reference_rate", "reference_acc"), y, strict=True):
+                    self._put(name, full, value, 0, T + 1)
+        if "delta" in shared:
+            self._put("delta", full, self._evaluate(dists, "disturbance")[0], 0, T + 1)
+        if "x" in shared:
+            x, v = self._evaluate(excs, "excitation")[:2]
+            self._put("x", full, x, 0, T + 1)
+            self._put("v", full, v, 0, T + 1)
+            warn_motion_range(self.plant, v)
+            if self.has_memory:
+                coef = self.plant.memory(x[1:, None], v[1:, None])
+                for j, name in enumerate(MEMORY):
+                    self._put(name, full, coef[:, 0, j], 0, T)
+        if not self.has_band:
+            self._put("band_low", full, -np.inf, 0, T + 1)
+            self._put("band_high", full, np.inf, 0, T + 1)
+        elif self.band_shared:
+            saved = self._block.copy()  # (the rows' states are left alone)
+            self._block[:] = 0.0
+            one = np.zeros(1, dtype=int)
+            force = self._forces(one, slice(0, 1), 0, T)
+            self._block[:] = saved
+            self._put("band_low", full, 0.0, 0, 1)
+            self._put("band_high", full, 0.0, 0, 1)
+            self._put("band_low", full, np.minimum(force[0], force[1]), 1, T + 1)
+            self._put("band_high", full, np.maximum(force[0], force[1]), 1, T + 1)
+            if "reference" in shared:
+                self._fixed_infeasible = float(self._finish(full, 0, T + 1, project=True)) / (T + 1)
+        self._shared_done = True
+
+    @property
+    def infeasible(self) -> np.ndarray:
+        """The fraction of the episode's samples where the raw reference lay outside the band, (n,) (evaluates
+        what is left of the episode)."""
+        self.complete()
+        return self.infeasible_so_far
 
     @property
     def plant_scales(self) -> np.ndarray | None:
@@ -304,77 +575,6 @@ class EpisodeSignals:
             return np.concatenate([self.scales, self.param_factors], axis=1)
         return None if self.variation.is_identity else self.scales
 
-    def _bound(self, rows: np.ndarray, sel: Any) -> None:
-        """The band (and the reachable reference) for ``rows`` (``sel`` indexes them: ``rows`` or a slice), and
-        the reference projected onto it. What is shared by every row and episode is computed once."""
-        shared_ref = "reference" in self.shared_series
-        if self.band_shared and self._fixed_done and shared_ref:
-            self.infeasible[rows] = self._fixed_infeasible
-            return
-        currents: list[Any] = [0.0, self.current_max]
-        if self.reachable:
-            currents.append(self.hidden_current[rows].T)
-        if self.band_shared:
-            if not self._fixed_done:
-                force = self._responses(rows[:1], 1, sel, currents)
-                self._put("band_low", sel, np.minimum(force[0], force[1]))
-                self._put("band_high", sel, np.maximum(force[0], force[1]))
-            lo, hi = self._get("band_low", sel), self._get("band_high", sel)
-        else:
-            force = self._responses(sel, rows.size, sel, currents)
-            lo, hi = np.minimum(force[0], force[1]), np.maximum(force[0], force[1])
-            self._put("band_low", sel, lo)
-            self._put("band_high", sel, hi)
-            if self.reachable:
-                ref = force[2]
-                for name in ("reference_raw", "reference"):
-                    self._put(name, sel, ref)
-                rate, acc = _derivatives(ref, self.ts)
-                self._put("reference_rate", sel, rate)
-                self._put("reference_acc", sel, acc)
-        raw = self._get("reference_raw", sel)
-        outside_lo, outside_hi = raw < lo, raw > hi
-        infeasible = np.mean(outside_lo | outside_hi, axis=-1)
-        self.infeasible[rows] = infeasible
-        if self.feasible:
-            self._put("reference", sel, np.clip(raw, lo, hi))
-            dref, ddref = self._get("reference_rate", sel), self._get("reference_acc", sel)
-            for mask, edge in zip((outside_lo, outside_hi), (lo, hi), strict=True):
-                d1, d2 = _derivatives(edge, self.ts)  # where the reference is clipped, its rates are the edge's
-                np.copyto(dref, np.broadcast_to(d1, mask.shape), where=mask)
-                np.copyto(ddref, np.broadcast_to(d2, mask.shape), where=mask)
-            if not (shared_ref or isinstance(sel, slice)):  # copies of indexed rows: write them back
-                self._put("reference_rate", sel, dref)
-                self._put("reference_acc", sel, ddref)
-        if self.band_shared:
-            self._fixed_done = True
-            self._fixed_infeasible = float(np.mean(infeasible))
 
-    def _responses(self, idx: Any, m: int, sel: Any, currents: list[Any]) -> list[np.ndarray]:
-        """The plant's forces (m, T + 1) from rest for the ``m`` rows ``idx`` under each of ``currents`` (a
-        constant in A, or (T, m)), with the rows' motion, δ and variation. With a memory plant the memory is
-        run once (one column for a shared motion) and kept for the steps of the rows ``sel``; otherwise one
-        offline response over all currents' columns."""
-        T = self.t.size - 1
-        # time-major (T + 1, m); a shared series' one row serves every column
-        x, v, delta = (self._get(k, idx) for k in ("x", "v", "delta"))
-        x, v, delta = (np.broadcast_to(a[:, None] if a.ndim == 1 else a.T, (self.t.size, m)) for a in (x, v, delta))
-        delta = delta[:T]
-        plant_scales = self.plant_scales
-        scales = None if plant_scales is None else plant_scales[idx]
-        if self.has_memory:
-            # rows that share a deterministic motion share the memory: one column, broadcast
-            coef = (
-                self.plant.memory(x[1:, :1], v[1:, :1])
-                if "x" in self.shared_series
-                else self.plant.memory(x[1:], v[1:])
-            )
-            for j, name in enumerate(MEMORY):
-                self._put(name, sel, coef[:, :, j].T, stop=T)
-            return [self.plant.response_from_memory(coef, c, delta, scales).T for c in currents]
-        k = len(currents)
-        current = np.concatenate([np.full((T, m), c) if np.ndim(c) == 0 else c for c in currents], axis=1)
-        tile = lambda a: np.tile(a, (1, k))  # noqa: E731 (time-major, one block per current)
-        scales = None if scales is None else np.tile(scales, (k, 1))
-        force = self.plant.response(current, tile(x), tile(v), tile(delta), scales).T
-        return [force[j * m : (j + 1) * m] for j in range(k)]
+for _name in SERIES + MEMORY + ("hidden_current",):
+    setattr(EpisodeSignals, _name, _completing(_name))

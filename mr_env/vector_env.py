@@ -68,6 +68,8 @@ class MRDamperForceTrackingVectorEnv(PlantActionMap, VectorEnv):
         self._zeros_f = np.zeros(n)
         self._no = np.zeros(n, dtype=bool)
         self._lo, self._hi = float(self.plant.action_low), float(self.plant.action_high)
+        self._series = self.episode.views  # the episode's series, valid as far as the steps need
+        self._slack = 0  # steps before a row needs its episode's next window (see _reset_rows)
 
     # ---- Gymnasium API ---------------------------------------------------------------------------
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None):
@@ -107,6 +109,12 @@ class MRDamperForceTrackingVectorEnv(PlantActionMap, VectorEnv):
         self._u[rows] = 0.5 * (self._hi + self._lo)
         self._autoreset[rows] = False
         self._at = self._index(self._k)
+        self._update_slack()
+
+    def _update_slack(self) -> None:
+        """Steps left before some row's next step needs samples its episode has not evaluated yet."""
+        need = np.minimum(self._k + 2, self.n_steps + 1)
+        self._slack = int(np.min(self.episode.valid - need))
 
     def step(self, actions: np.ndarray):
         n = self.num_envs
@@ -127,13 +135,16 @@ class MRDamperForceTrackingVectorEnv(PlantActionMap, VectorEnv):
         a = np.minimum(np.maximum(a, -1.0), 1.0)  # (np.clip is slower on these sizes)
         lo, hi = self._lo, self._hi
         u = lo + 0.5 * (a + 1.0) * (hi - lo)
-        ep = self.episode
+        ep, s = self.episode, self._series
+        if self._slack < 0:  # some row's next samples: evaluate its episode's next window
+            ep.advance(self._k)
+            self._update_slack()
         k = np.minimum(self._k, self.n_steps - 1)  # an autoresetting row (k = n_steps) must not index past the grid
         i0, i1 = self._index(k), self._index(k + 1)
-        if ep.has_memory:  # the plant's memory was run ahead at reset: the step reads its coefficients
-            force = self.plant.step_memory(u, ep.delta[i0], ep.a0[i0], ep.a1[i0], ep.a2[i0])
+        if ep.has_memory:  # the plant's memory is run ahead of the steps: the step reads its coefficients
+            force = self.plant.step_memory(u, s["delta"][i0], s["a0"][i0], s["a1"][i0], s["a2"][i0])
         else:
-            force = self.plant.step(u, ep.delta[i0], ep.x[i0], ep.v[i0], ep.x[i1], ep.v[i1])
+            force = self.plant.step(u, s["delta"][i0], s["x"][i0], s["v"][i0], s["x"][i1], s["v"][i1])
         self._force[:] = force
         self._k, self._at = k + 1, i1
         reward = self._reward(a)
@@ -147,6 +158,7 @@ class MRDamperForceTrackingVectorEnv(PlantActionMap, VectorEnv):
             reward[rows] = 0.0
             truncated[rows] = False
         self._autoreset = truncated.copy()
+        self._slack -= 1
         return self._observation(), reward, self._no.copy(), truncated, self._infos()
 
     def _index(self, k: np.ndarray) -> tuple[Any, Any]:
@@ -162,7 +174,7 @@ class MRDamperForceTrackingVectorEnv(PlantActionMap, VectorEnv):
         return arr[self._at]
 
     def _reward(self, a: np.ndarray) -> np.ndarray:
-        e = (self._gather(self.episode.reference) - self._force) * self.config.inv_scales[0]
+        e = (self._gather(self._series["reference"]) - self._force) * self.config.inv_scales[0]
         reward = -(e * e)
         w = self.config.action_rate_weight
         if w:
@@ -171,34 +183,34 @@ class MRDamperForceTrackingVectorEnv(PlantActionMap, VectorEnv):
 
     def _measured(self) -> np.ndarray:
         if self.config.force_noise_std:
-            return self._force + self._gather(self.episode.noise)
+            return self._force + self._gather(self._series["noise"])
         return self._force
 
     def _observation(self) -> np.ndarray:
         # Built entry-major, (8, n): every write is one contiguous row; transposed on the float32 copy.
-        ep, obs = self.episode, self._obs
-        ref = self._gather(ep.reference)
+        s, obs = self._series, self._obs
+        ref = self._gather(s["reference"])
         fm = self._measured()
         obs[OBS.REF] = ref
-        obs[OBS.REF_RATE] = self._gather(ep.reference_rate)
-        obs[OBS.REF_ACC] = self._gather(ep.reference_acc)
+        obs[OBS.REF_RATE] = self._gather(s["reference_rate"])
+        obs[OBS.REF_ACC] = self._gather(s["reference_acc"])
         obs[OBS.FORCE] = fm
         np.subtract(ref, fm, out=obs[OBS.ERROR])
-        obs[OBS.X] = self._gather(ep.x)
-        obs[OBS.V] = self._gather(ep.v)
+        obs[OBS.X] = self._gather(s["x"])
+        obs[OBS.V] = self._gather(s["v"])
         obs[OBS.PREV_ACTION] = self._prev
         obs *= self._inv_col
         np.minimum(np.maximum(obs, -OBS_BOUND, out=obs), OBS_BOUND, out=obs)
         return obs.T.astype(np.float32, order="C")
 
     def _infos(self) -> dict[str, Any]:
-        ref = self._gather(self.episode.reference)
+        ref = self._gather(self._series["reference"])
         values = {
             "reference": ref,
             "force": self._force.copy(),
             "error": ref - self._force,
             "action_physical": self._u.copy(),
-            "infeasible_fraction": self.episode.infeasible.copy(),
+            "infeasible_fraction": self.episode.infeasible_so_far.copy(),
         }
         infos: dict[str, Any] = {}
         for key in INFO_KEYS:

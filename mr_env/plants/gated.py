@@ -287,17 +287,24 @@ class GatedModel(_Sequences):
         out[..., 2 * H + 1] = v2 / self.scales["v"]
         return out
 
-    def memory(self, x: np.ndarray, v: np.ndarray) -> np.ndarray:
+    def memory(self, x: np.ndarray, v: np.ndarray, state: np.ndarray | None = None) -> np.ndarray:
         """The output's basis coefficients (T, n, 3) (N) along motion sequences ``x``, ``v`` (T, n) (m, m/s),
         from rest: row k is what :class:`GatedStepper` computes on (x_{k+1}, ẋ_{k+1}) = (x[k], v[k]), bitwise
-        (the same stepper runs the sweep). With them a step needs only the coil lag and the quadratic in c."""
+        (the same stepper runs the sweep). With them a step needs only the coil lag and the quadratic in c.
+
+        ``state`` (n, n_hidden), if given, holds the units' states to start from and receives the final ones
+        (a sequence run a window at a time: bitwise the whole sequence's coefficients)."""
         x, v = np.asarray(x, float), np.asarray(v, float)
         if x.ndim != 2 or x.shape != v.shape:
             raise ValueError(f"x and v must be (T, n) arrays of the same shape, got {x.shape} and {v.shape}")
         st = self.stepper(max(x.shape[1], 1))
+        if state is not None:
+            st._z[...] = state
         out = np.empty((*x.shape, N_BASIS))
         for k in range(x.shape[0]):
             out[k] = st.step_memory(x[k], v[k])
+        if state is not None:
+            state[...] = st._z
         return out
 
     def effective_current(self, current: np.ndarray, u0: float | np.ndarray | None = None) -> np.ndarray:

@@ -115,6 +115,8 @@ class HammersteinPlant(CurrentPlant):
         #: the gated model's memory does not depend on the current: the env runs it over the whole episode at
         #: reset (:meth:`memory`) and each step needs only the coil lag and a quadratic (:meth:`step_memory`)
         self.has_memory = isinstance(forward, GatedModel)
+        #: the memory's state per damper (the hysteresis units), for a memory run a window at a time
+        self.memory_size = forward.n_hidden if self.has_memory else 0
         self._memory_cache = ResponseCache()
         self.configure(1)
 
@@ -192,14 +194,18 @@ class HammersteinPlant(CurrentPlant):
             w = float(self._vs[0]) * a0 + float(self._ys[0]) * (w - a0)
         return self.block.step_scalar(w, delta)
 
-    def memory(self, x1: np.ndarray, v1: np.ndarray) -> np.ndarray:
+    def memory(self, x1: np.ndarray, v1: np.ndarray, state: np.ndarray | None = None) -> np.ndarray:
         """The gated model's coefficients (T, m, 3) (N) along the motion x_{k+1}, ẋ_{k+1} (T, m) (m, m/s), from
-        rest (:meth:`GatedModel.memory`); columns of a motion seen before come from a small cache."""
+        rest (:meth:`GatedModel.memory`); columns of a motion seen before come from a small cache. With
+        ``state`` (m, :attr:`memory_size`) the memory starts from it and leaves its final state there (a
+        window of an episode; not cached)."""
         if not self.has_memory:
             raise ValueError(
                 f"memory() needs the gated forward model; {self.model_name} is {type(self.model).__name__}"
             )
         x1, v1 = np.asarray(x1, dtype=float), np.asarray(v1, dtype=float)
+        if state is not None:
+            return self.model.memory(x1, v1, state)
         zero = np.zeros(x1.shape)  # the cache keys on a constant current: the memory has none
         return self._memory_cache.columns(zero, x1, v1, lambda _c, x, v: self.model.memory(x, v))
 
@@ -209,23 +215,45 @@ class HammersteinPlant(CurrentPlant):
         """Force (T + 1, m) (N) from rest for the memory ``coef`` (T, m, 3) (:meth:`memory`), the currents
         ``current`` (T, m) A (or one constant, A) and δ (T, m) N; ``scales`` (m, 2) as in :meth:`response`.
         A memory of one column (T, 1, 3) serves m columns of δ and scales (the rows share the motion)."""
+        forced = self.forced_from_memory(coef, current, delta, scales)
+        force = np.zeros((coef.shape[0] + 1, forced.shape[1]))
+        force[1:] = forced
+        return force
+
+    def forced_from_memory(
+        self,
+        coef: np.ndarray,
+        current: np.ndarray | float,
+        delta: np.ndarray,
+        scales: np.ndarray | None = None,
+        start: int = 0,
+        lag: np.ndarray | None = None,
+        block: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """Forces F_{k+1} (T', m) (N) for the samples k = ``start`` … ``start`` + T' - 1 of an episode from rest:
+        :meth:`response_from_memory` without its leading rest sample, run a window at a time. ``lag`` (1, m)
+        (the coil lag's filter state, for an array ``current``) and ``block`` (2, m) (G(s)'s) hold the states
+        at ``start`` and receive those at its end; None: from rest (``start`` 0). Bitwise the whole episode's.
+        A constant current's coil lag is the closed form from rest at t_0: u after step k is i (1 - ρ^(k+1))."""
         T = coef.shape[0]
         model = self.model
         rho = model.rho
-        if np.ndim(current) == 0:  # a held constant current from rest: u after step k is i (1 - ρ^(k+1))
-            u = (float(current) * -np.expm1(np.arange(1, T + 1) * math.log(rho)))[:, None]
+        if np.ndim(current) == 0:
+            u = (float(current) * -np.expm1(np.arange(start + 1, start + T + 1) * math.log(rho)))[:, None]
         else:
             from scipy.signal import lfilter
 
-            u = lfilter([1.0 - rho], [1.0, -rho], np.asarray(current, dtype=float), axis=0)
+            current = np.asarray(current, dtype=float)
+            if lag is None:
+                u = lfilter([1.0 - rho], [1.0, -rho], current, axis=0)
+            else:
+                u, lag[...] = lfilter([1.0 - rho], [1.0, -rho], current, axis=0, zi=lag)
         w = model.gated_output(coef, u)
         if scales is not None:
             scales = np.asarray(scales, dtype=float).reshape(-1, 2)
             w = scales[:, 1] * coef[..., 0] + scales[:, 0] * (w - coef[..., 0])
-        forced = LinearBlock(self.ts, self.linear_params).simulate(w + delta)  # (T, m), or wider by broadcasting
-        force = np.zeros((T + 1, forced.shape[1]))
-        force[1:] = forced
-        return force
+        # (T', m), or wider by broadcasting
+        return LinearBlock(self.ts, self.linear_params).simulate(w + delta, state=block)
 
     def _network(self, current: np.ndarray, x1: np.ndarray, v1: np.ndarray) -> np.ndarray:
         inputs = np.stack([current, x1, v1], axis=-1)

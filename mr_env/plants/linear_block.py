@@ -145,17 +145,22 @@ class LinearBlock:
         z[0] = n1
         return self._gain * n1
 
-    def simulate(self, w: np.ndarray) -> np.ndarray:
+    def simulate(self, w: np.ndarray, state: np.ndarray | None = None) -> np.ndarray:
         """Simulate a whole input sequence ``w = u + δ`` (N) from rest, offline; F after each step (N).
 
         ``w`` has shape ``(T,)`` or ``(T, ...)`` (time first). Equivalent to calling :meth:`step` ``T``
         times from ``z = 0`` but runs as one ``scipy.signal.lfilter`` over the exact discrete transfer
-        function (used by identification, where it is applied to Jacobian columns too).
+        function (used by identification, where it is applied to Jacobian columns too). ``state`` (2, ...)
+        (the filter's, zero at rest), if given, is the state to start from and receives the final one: a
+        sequence simulated a window at a time gives bitwise the whole sequence's forces.
         """
         from scipy.signal import lfilter
 
         num, den = discrete_tf(self.Ad, self.Bd, self._gain)
-        return lfilter(num, den, np.asarray(w, dtype=float), axis=0)
+        if state is None:
+            return lfilter(num, den, np.asarray(w, dtype=float), axis=0)
+        force, state[...] = lfilter(num, den, np.asarray(w, dtype=float), axis=0, zi=state)
+        return force
 
 
 def discrete_tf(Ad: np.ndarray, Bd: np.ndarray, gain: float) -> tuple[np.ndarray, np.ndarray]:
