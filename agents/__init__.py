@@ -7,5 +7,10 @@
 * :class:`agents.policy.AgentPolicy`: a trained agent as a ``predict`` policy on raw observations, and the
   shipped agents (:file:`agents/trained`, ``mrdamper evaluate --policies NAME``).
 
-Importing this package (or :mod:`agents.policy`) does not import torch or SB3; training does.
+Importing this package (or :mod:`agents.policy`) registers the shipped agents by name in
+:mod:`controllers.registry`; it does not import torch or SB3; training does.
 """
+
+from agents.policy import AgentPolicy, shipped_agents
+
+__all__ = ["AgentPolicy", "shipped_agents"]

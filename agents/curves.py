@@ -19,6 +19,9 @@ from typing import Any
 
 import numpy as np
 
+from controllers.registry import make_policy
+from mr_env.rollout import episode_metrics, run_policy
+
 
 def read_run(folder: Path) -> tuple[str, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """(kind, timesteps, RMSE in N, decisions collected and RMSE after each pretraining round) of one training
@@ -47,7 +50,6 @@ def reference_rmse(folders: list[Path], names: list[str], seeds: int = 2) -> dic
     import gymnasium as gym
 
     import mr_env  # noqa: F401
-    from controllers.evaluate import episode_metrics, make_policy, run_policy
 
     kwargs = {json.dumps(json.loads((Path(f) / "agent.json").read_text()).get("evaluation_env_kwargs"), sort_keys=True)
               for f in folders}  # fmt: skip

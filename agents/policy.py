@@ -7,7 +7,7 @@ VecNormalize observation statistics it was trained with, the residual base polic
 ``ValueError``.
 
 The base policy's state and the action-repeat counters live inside the policy (one batch at a time, in the
-order :func:`controllers.evaluate.run_policy` calls it); ``episode_start`` re-initialises rows.
+order :func:`mr_env.rollout.run_policy` calls it); ``episode_start`` re-initialises rows.
 """
 
 from __future__ import annotations
@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from agents.residual import ActionComposer, make_base, make_history
+from controllers.registry import register_policy
 
 #: the files of a trained agent's folder
 MODEL_FILE, STATS_FILE, META_FILE = "agent.zip", "vecnormalize.pkl", "agent.json"
@@ -309,3 +310,15 @@ def algorithm(name: str) -> Any:
     import stable_baselines3 as sb3
 
     return getattr(sb3, key.upper())
+
+
+def _shipped_builder(name: str) -> Any:
+    def build(env: Any) -> AgentPolicy:
+        return AgentPolicy.load(TRAINED / name, env)
+
+    return build
+
+
+# every shipped agent is a policy by name; in the default set where SB3 and torch can be imported
+for _name in shipped_agents():
+    register_policy(_name, _shipped_builder(_name), family="agents", default=rl_available(), description="shipped")

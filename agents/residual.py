@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from controllers.registry import make_policy
 from mr_env.observation import HistoryBuffer
 
 RESIDUAL_BASES = ("none", "cascade", "pid")
@@ -35,8 +36,6 @@ def make_base(name: str, env: Any) -> Any | None:
         return None
     if name not in RESIDUAL_BASES:
         raise ValueError(f"unknown residual base {name!r}; accepted: {', '.join(RESIDUAL_BASES)}")
-    from controllers.evaluate import make_policy
-
     try:
         return make_policy(name, env)
     except ValueError as exc:

@@ -41,6 +41,7 @@ from agents.pretrain import EXPERTS
 from agents.residual import DEFAULT_RESIDUAL_SCALE, RESIDUAL_BASES
 from agents.reward import REWARD_KINDS, RewardTransform
 from mr_env.observation import ENCODINGS
+from mr_env.rollout import episode_metrics, run_policy
 
 ENV_ID = "MRDamperForceTracking-v0"
 HYPERPARAMS = Path(__file__).resolve().parent / "hyperparams"
@@ -132,7 +133,6 @@ def evaluate_agent(policy: AgentPolicy, seeds: int, env_kwargs: dict[str, Any]) 
     import gymnasium as gym
 
     import mr_env  # noqa: F401
-    from controllers.evaluate import episode_metrics, run_policy
 
     venv = gym.make_vec(ENV_ID, num_envs=seeds, **env_kwargs)
     rows = episode_metrics(run_policy(venv, policy), 0.1, venv.current_max)

@@ -35,8 +35,8 @@ import numpy as np
 
 from controllers.cascade import C_TS, M_TS, OMEGA_I_TS, OMEGA_O_TS
 from controllers.cascade import HOLD_FORCE_PER_A as HOLD
-from controllers.evaluate import EXCITATIONS, Scenario, episode_metrics, make_policy, run_policy
 from mr_env.results import write_json
+from mrdamper.evaluate import EXCITATIONS, Scenario, episode_metrics, make_policy, run_policy
 
 TARGET_SINE = 40.0  # N, hammerstein/sine/sine-0.131/paper (goal 20)
 TARGET_REACHABLE = 10.0  # N, every reachable-reference scenario

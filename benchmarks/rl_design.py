@@ -26,7 +26,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import mr_env  # noqa: E402, F401
 from agents.reward import RewardTransform  # noqa: E402
-from controllers.evaluate import episode_metrics, make_policy, run_policy  # noqa: E402
+from mrdamper.evaluate import episode_metrics, make_policy, run_policy  # noqa: E402
 
 SCENARIOS = {
     "hammerstein/reachable/road": {"plant": "hammerstein", "reference": "reachable", "excitation": "road"},

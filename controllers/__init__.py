@@ -9,6 +9,9 @@
 * :class:`PidPolicy` — a discrete PID baseline;
 * building blocks: :class:`ExtendedStateObserver`, :class:`SlidingModeLaw`, :class:`TrackingDifferentiator`.
 
+Importing this package registers the model-based policies by name (:mod:`controllers.registry`:
+``make_policy("cascade", env)``; ``mrdamper evaluate --policies``).
+
 ``mrdamper table1`` (:mod:`controllers.table1`) reproduces the paper's Table I with them.
 """
 
@@ -19,6 +22,7 @@ from controllers.differentiator import TrackingDifferentiator
 from controllers.eso import PAPER_GAINS, ExtendedStateObserver, current_estimator_gain
 from controllers.eso_smc import EsoSmcPolicy
 from controllers.pid import PidGains, PidPolicy, pole_placement_gains
+from controllers.registry import make_policy, policy_names, register_policy
 from controllers.smc import SlidingModeGains, SlidingModeLaw
 
 __all__ = [
@@ -39,6 +43,9 @@ __all__ = [
     "SlidingModeLaw",
     "TrackingDifferentiator",
     "current_estimator_gain",
+    "make_policy",
+    "policy_names",
+    "register_policy",
     "env_interface",
     "pole_placement_gains",
 ]

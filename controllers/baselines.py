@@ -21,6 +21,7 @@ import numpy as np
 from controllers.base import ObservationPolicy
 from controllers.cascade import Model, RnnBank, check_model, current_interface
 from controllers.pid import PidGains, PidPolicy
+from controllers.registry import register_policy
 from mr_env.env import OBS
 
 
@@ -148,3 +149,19 @@ class ClippedOptimalPolicy(ObservationPolicy):
     def _command(self, phys: np.ndarray, state: np.ndarray, fresh: np.ndarray | None) -> np.ndarray:
         on = phys[:, OBS.ERROR] * phys[:, OBS.FORCE] > 0.0
         return np.where(on, self.current_max, 0.0)
+
+
+register_policy(
+    "clipped-optimal", ClippedOptimalPolicy.from_env, family="controllers", description="Dyke et al. 1996 on/off law"
+)
+register_policy("inverse", InverseOnlyPolicy.from_env, family="controllers", description="open-loop feedforward")
+register_policy("pid", CurrentPidPolicy.from_env, family="controllers", description="PID on e·sign(ẋ)")
+register_policy(
+    "passive-off", lambda env: ConstantCurrentPolicy.from_env(env, 0.0), family="controllers", description="0 A"
+)
+register_policy(
+    "passive-on",
+    lambda env: ConstantCurrentPolicy.from_env(env, current_interface(env)[1]),
+    family="controllers",
+    description="I_max",
+)

@@ -55,10 +55,12 @@ import numpy as np
 from controllers.base import EnvInterface, ObservationPolicy, env_interface
 from controllers.eso import ExtendedStateObserver
 from controllers.eso_smc import DEFAULT_EPS, DEFAULT_PHI
+from controllers.registry import register_policy
 from controllers.smc import SlidingModeGains, SlidingModeLaw
 from mr_env.env import OBS
 from mr_env.plants.gated import GatedInverse, GatedModel, ScalarGatedStep, _solve_current, solve_current_scalar
-from mr_env.plants.rnn import RNNModel, check_current_range, load_model
+from mr_env.plants.model_file import check_current_range, load_model
+from mr_env.plants.rnn import RNNModel
 
 #: The identified model types a controller can run (each has ``kind``, ``ts``, ``state_dim``, ``stepper(n)``).
 Model = RNNModel | GatedModel | GatedInverse
@@ -470,3 +472,11 @@ class PaperCascadePolicy(_EsoSmcOnCurrent):
             inp[:, 1:] = phys[:, OBS.X : OBS.V + 1]
 
         return self.inverse.step(state[:, self._inv], fill)
+
+
+register_policy(
+    "cascade", CascadePolicy.from_env, family="controllers", description="ESO-SMC + the model's inverse, coil lag"
+)
+register_policy(
+    "cascade-paper", PaperCascadePolicy.from_env, family="controllers", default=False, description="as printed"
+)

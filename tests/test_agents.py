@@ -16,7 +16,7 @@ from agents.policy import AgentPolicy
 from agents.residual import make_base
 from agents.train import load_hyperparams, split_hyperparams
 from controllers.cascade import CascadePolicy
-from mr_env.cli import main
+from mrdamper.cli import main
 
 ENV_ID = "MRDamperForceTracking-v0"
 KW = {"duration": 0.005, "reference": "reachable", "excitation": "road"}
@@ -291,7 +291,7 @@ def test_learning_curves_figure(ppo_run, tmp_path):
 
 def test_shipped_agents_load_by_name_and_describe_their_training():
     from agents.policy import TRAINED, shipped_agents
-    from controllers.evaluate import default_policies, make_policy
+    from mrdamper.evaluate import default_policies, make_policy
 
     names = shipped_agents()
     groups = {"dagger", "residual-td3"}  # the best pure and the best residual agent, 3 training seeds each

@@ -11,8 +11,8 @@ import pytest
 import mr_env  # noqa: F401  (registers the env)
 from controllers.baselines import ClippedOptimalPolicy, ConstantCurrentPolicy, CurrentPidPolicy, InverseOnlyPolicy
 from controllers.cascade import CascadePolicy, PaperCascadePolicy
-from controllers.evaluate import run_policy
-from mr_env.cli import main
+from mr_env.rollout import run_policy
+from mrdamper.cli import main
 
 ENV_ID = "MRDamperForceTracking-v0"
 

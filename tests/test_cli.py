@@ -5,7 +5,7 @@ import sys
 
 import pytest
 
-from mr_env.cli import SUBCOMMANDS, main
+from mrdamper.cli import SUBCOMMANDS, main
 
 
 def test_top_level_help_lists_every_subcommand(capsys):

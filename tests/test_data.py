@@ -358,7 +358,7 @@ def test_generation_is_seeded_and_batch_independent():
 
 def test_generate_cli_writes_data_and_figures(tmp_path, capsys):
     pytest.importorskip("matplotlib")
-    from mr_env.cli import main
+    from mrdamper.cli import main
 
     out = tmp_path / "ds.csv"
     args = ["generate-data", "-o", str(out), "--ts", "1e-3", "--cycles", "1", "--settle-cycles", "0.5"]

@@ -15,7 +15,7 @@ from agents.policy import AgentPolicy, algorithm
 from agents.pretrain import Normalizer, PretrainSettings, collect, fit, make_callback
 from agents.residual import make_base
 from agents.reward import RewardTransform
-from mr_env.cli import main
+from mrdamper.cli import main
 
 ENV_ID = "MRDamperForceTracking-v0"
 KW = {"duration": 0.005, "reference": "reachable", "excitation": "road"}

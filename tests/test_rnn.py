@@ -146,7 +146,10 @@ def _write(path: Path, d: dict) -> Path:
         (lambda d: d["output_layer"].__setitem__("w", [0.0] * 4), r"output_layer.w has shape \(4,\)"),
         (lambda d: d["layers"][0]["b"].__setitem__(0, float("nan")), "NaN"),
         (lambda d: d.__setitem__("format_version", 99), "unknown format_version 99"),
-        (lambda d: d.__setitem__("format", "keras"), "not an 'mrdamper-rnn' file"),
+        (
+            lambda d: d.__setitem__("format", "keras"),
+            "unknown format .keras.; this version reads mrdamper-gated, mrdamper-gated-inverse, mrdamper-rnn",
+        ),
         (lambda d: d.__setitem__("hidden", [10]), "layers must list 1 hidden layers"),
         (lambda d: d.__setitem__("ts", -1), "ts must be a positive"),
         (lambda d: d["normalization"].__setitem__("input_max", [1.0, 1.0]), "input_max has shape"),

@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from controllers import table1
-from mr_env.cli import main as cli_main
+from mrdamper.cli import main as cli_main
 
 
 def parse(*argv: str) -> argparse.Namespace:

@@ -36,7 +36,8 @@ from mr_env.identification.train import (
     summarize,
     test_max_velocity,
 )
-from mr_env.plants.rnn import RNNModel, load_model
+from mr_env.plants.model_file import load_model
+from mr_env.plants.rnn import RNNModel
 
 #: The paper's validation targets (ERRATA.md): (velocity m/s, bound).
 FORWARD_TARGET = (0.131, 40.0)  # N

@@ -42,6 +42,7 @@ import numpy as np
 from mr_env.identification.data import DamperTest
 from mr_env.identification.lm import LMResult, levenberg_marquardt
 from mr_env.plants.linear_block import LinearBlock, LinearBlockParams
+from mr_env.plants.model_file import load_model
 from mr_env.plants.rnn import (
     FORWARD_INPUTS,
     FORWARD_OUTPUT,
@@ -50,7 +51,6 @@ from mr_env.plants.rnn import (
     ElmanNet,
     Normalization,
     RNNModel,
-    load_model,
 )
 
 KINDS = ("forward", "inverse")

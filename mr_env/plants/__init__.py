@@ -14,7 +14,9 @@ from mr_env.plants.base import (
 from mr_env.plants.gated import GatedInverse, GatedModel
 from mr_env.plants.hammerstein import HammersteinPlant
 from mr_env.plants.linear_block import A0, A1, K_GAIN, LinearBlock, LinearBlockParams, LinearPlant, zoh_discretize
+from mr_env.plants.model_file import load_model, register_format, shipped_models
 from mr_env.plants.rig_plant import RigPlant
+from mr_env.plants.rnn import RNNModel
 from mr_env.plants.variation import VARIATIONS, PlantVariation, make_variation
 
 register_plant("linear", LinearPlant)
@@ -35,12 +37,16 @@ __all__ = [
     "LinearPlant",
     "Plant",
     "PlantVariation",
+    "RNNModel",
     "RigPlant",
     "VARIATIONS",
     "check_current_max",
+    "load_model",
     "make_plant",
     "make_variation",
     "plant_names",
+    "register_format",
     "register_plant",
+    "shipped_models",
     "zoh_discretize",
 ]

@@ -54,7 +54,7 @@ from typing import Any
 
 import numpy as np
 
-from mr_env.plants.rnn import SignalSpec, file_header
+from mr_env.plants.model_file import SignalSpec, file_header, register_format
 
 FORMAT = "mrdamper-gated"
 FORMAT_VERSION = 1
@@ -756,3 +756,7 @@ class GatedInverseStepper(_Stepping):
         gz = state[:, H : H + 2 * N_BASIS].reshape(m, N_BASIS, 2).transpose(1, 0, 2).reshape(-1, 2)
         self._g.z[self._g_rows(rows)] = gz
         self._u[rows] = state[:, H + 2 * N_BASIS]
+
+
+register_format(FORMAT, lambda d, path: GatedModel.from_dict(d, source=f"model file {path}"))
+register_format(INVERSE_FORMAT, lambda d, path: GatedInverse.from_dict(d, source=f"model file {path}"))

@@ -16,7 +16,8 @@ import numpy as np
 from mr_env.plants.base import CURRENT_CONTINUOUS, CurrentPlant, ResponseCache
 from mr_env.plants.gated import GatedModel
 from mr_env.plants.linear_block import LinearBlock, LinearBlockParams
-from mr_env.plants.rnn import TS_RTOL, RNNModel, check_current_range, load_model
+from mr_env.plants.model_file import TS_RTOL, check_current_range, load_model
+from mr_env.plants.rnn import RNNModel
 
 #: Forward model types the Hammerstein plant runs (both have ``stepper(n)``).
 ForwardModel = RNNModel | GatedModel

@@ -40,14 +40,24 @@ from typing import Any
 import numpy as np
 from numpy.lib.stride_tricks import as_strided
 
+# the model file format and the shipped models' names live in mr_env.plants.model_file; these names stay
+# importable from here (load_model reads every registered format, not only this module's)
+from mr_env.plants.model_file import (  # noqa: F401
+    MODELS_DIR,
+    TS_RTOL,
+    SignalSpec,
+    check_current_range,
+    file_header,
+    load_model,
+    register_format,
+    resolve_model_path,
+    shipped_models,
+)
+
 #: Identifier and versions of the model file format.
 FORMAT = "mrdamper-rnn"
 FORMAT_VERSION = 1
 SUPPORTED_VERSIONS = (1,)
-#: Folder of the shipped model files (package data).
-MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
-#: Relative tolerance when comparing a file's sample time with a requested one.
-TS_RTOL = 1e-9
 
 FORWARD_INPUTS = (("current", "A"), ("displacement", "m"), ("velocity", "m/s"))
 FORWARD_OUTPUT = ("force_nl", "N")
@@ -508,28 +518,8 @@ class RNNStepper:
         return out
 
 
-def file_header(fmt: str, version: int, model: Any) -> dict[str, Any]:
-    """The fields every model file starts with: format, version, kind, ts, inputs and output (name, unit)."""
-    return {
-        "format": fmt,
-        "format_version": version,
-        "kind": model.kind,
-        "ts": model.ts,
-        "inputs": [{"name": s.name, "unit": s.unit} for s in model.inputs],
-        "output": {"name": model.output.name, "unit": model.output.unit},
-    }
-
-
 # --------------------------------------------------------------------------------------------------------
 # the model in physical units
-@dataclass(frozen=True)
-class SignalSpec:
-    """Name and SI unit of one model input or output."""
-
-    name: str
-    unit: str
-
-
 class RNNModel:
     """An identified Elman network in physical units, with batched stepping and metadata.
 
@@ -781,72 +771,8 @@ def _model_from_dict(d: Mapping[str, Any], ts: float | None) -> RNNModel:
     )
 
 
-def shipped_models() -> list[str]:
-    """Names of the model files shipped in ``mr_env/models`` (e.g. ``"forward"``, ``"inverse"``)."""
-    return sorted(p.stem for p in MODELS_DIR.glob("*.json"))
+def _load(d: Mapping[str, Any], path: Path) -> RNNModel:
+    return RNNModel.from_dict(d, source=str(path))
 
 
-def resolve_model_path(path_or_name: str | Path) -> Path:
-    """A shipped model name (``"forward"``) -> its file; any other value is taken as a path."""
-    p = Path(path_or_name)
-    if isinstance(path_or_name, str) and p.suffix == "" and len(p.parts) == 1:
-        shipped = MODELS_DIR / f"{path_or_name}.json"
-        if shipped.is_file():
-            return shipped
-        raise ValueError(
-            f"no shipped model named {path_or_name!r} (shipped: {', '.join(shipped_models()) or 'none'}); "
-            "give a file path ending in .json for other models"
-        )
-    return p
-
-
-def load_model(path_or_name: str | Path, ts: float | None = None) -> Any:
-    """Load and check a model file (or a shipped model by name, e.g. ``"forward"``, ``"inverse"``).
-
-    Returns an :class:`RNNModel` (format ``mrdamper-rnn``: the paper's Elman networks), a
-    :class:`~mr_env.plants.gated.GatedModel` (``mrdamper-gated``: the default forward model) or a
-    :class:`~mr_env.plants.gated.GatedInverse` (``mrdamper-gated-inverse``). All three have ``kind``,
-    ``ts``, ``current_range``, ``state_dim`` and ``stepper(n)`` (batched NumPy stepping).
-
-    Args:
-        path_or_name: a ``.json`` model file or the name of a shipped model.
-        ts: the sample time (s) the caller will run the model at; if given it must equal the file's.
-
-    Raises:
-        ValueError: naming the file and what is wrong: unreadable or not JSON, wrong format or unknown
-            version, missing field, wrong shape, NaN/inf weights, or a sample time other than ``ts``.
-    """
-    path = resolve_model_path(path_or_name)
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise ValueError(f"model file {path}: cannot be read ({exc.strerror or exc})") from None
-    try:
-        d = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise ValueError(f"model file {path}: not valid JSON ({exc.msg} at line {exc.lineno})") from None
-    if isinstance(d, dict) and d.get("format") in ("mrdamper-gated", "mrdamper-gated-inverse"):
-        from mr_env.plants.gated import INVERSE_FORMAT, GatedInverse, GatedModel
-
-        cls = GatedInverse if d["format"] == INVERSE_FORMAT else GatedModel
-        model = cls.from_dict(d, source=f"model file {path}")
-        if ts is not None and not math.isclose(float(ts), model.ts, rel_tol=TS_RTOL, abs_tol=0.0):
-            raise ValueError(
-                f"model file {path}: identified at ts = {model.ts:g} s but ts = {ts:g} s was requested; a recurrent "
-                "model only runs at the sample time it was identified at (identify a model at the requested ts, "
-                "or run at its ts)"
-            )
-        return model
-    return RNNModel.from_dict(d, source=str(path), ts=ts)
-
-
-def check_current_range(model: Any, current_max: float, what: str = "model") -> None:
-    """``ValueError`` unless ``model`` was identified on currents covering [0, ``current_max``] A."""
-    lo, hi = model.current_range
-    if current_max > hi * (1 + 1e-9) or lo > 1e-9:
-        name = getattr(model, "source", None) or repr(model)
-        raise ValueError(
-            f"{what} {name} was identified on currents {lo:g}-{hi:g} A, which does not cover the env's "
-            f"current range 0-{current_max:g} A (current_max); use a model identified up to {current_max:g} A "
-            f"or current_max <= {hi:g}"
-        )
+register_format(FORMAT, _load)
