@@ -5,8 +5,12 @@
   with each episode's reset spread over its steps (15000 for ours, 200 for Pendulum-v1);
 * native vector env at N = 1024 vs Gymnasium's ``CartPoleVectorEnv`` at N = 1024: env-steps/s of
   stepping within episodes (target ours ≥ 0.5 × CartPole), and separately the time of one reset of all
-  rows (each row's signals, the plant's memory and the reachable band are drawn for the whole episode at
-  reset) for the default env and for random scenarios (:data:`RESET_SCENARIOS`); target ≤ 0.2 s;
+  rows (each row's random draws and the first window of its series, :mod:`mr_env.episode`) for the default
+  env and for random scenarios (:data:`RESET_SCENARIOS`); target ≤ 0.2 s;
+* the training mix (:data:`TRAINING_MIX`: reachable reference, road, random multisine δ, random plant
+  variation, 1.5 s) against the default env at the same N: one whole episode (reset and every step; target
+  ≤ 1.5×), and the memory a reset of all rows allocates at its peak (tracemalloc) with the episode arrays it
+  keeps (``--only-random`` runs this part alone, e.g. to compare two versions of the code);
 * the cascade controller's compute per step (``predict`` on one observation, and per row on a batch of
   1024): the 10 kHz loop leaves 100 µs.
 
@@ -97,11 +101,81 @@ RESET_SCENARIOS: dict[str, dict] = {
     },
 }
 EPISODE_STEPS = 15000  # the default episode (1.5 s at 0.1 ms)
+#: The RL training mix of issue 19 (1.5 s episodes, the default duration).
+TRAINING_MIX = RESET_SCENARIOS["reachable, road, random δ, variation"]
+
+
+def make_native(n: int, kwargs: dict):
+    """The native vector env of ``n`` rows."""
+    return gym.make_vec(mr_env.ENV_ID, num_envs=n, vectorization_mode="vector_entry_point", **kwargs)
+
+
+def time_episode(n: int, kwargs: dict) -> float:
+    """Seconds for one whole episode of all ``n`` rows: a reset and every step, zero actions (after a warm-up
+    reset)."""
+    venv = make_native(n, kwargs)
+    venv.reset(seed=0)
+    actions = np.zeros(venv.action_space.shape, dtype=venv.action_space.dtype)
+    steps = venv.unwrapped.n_steps if hasattr(venv, "unwrapped") else venv.n_steps
+    t0 = time.perf_counter()
+    venv.reset(seed=1)
+    for _ in range(steps):
+        venv.step(actions)
+    seconds = time.perf_counter() - t0
+    venv.close()
+    return seconds
+
+
+def reset_memory(n: int, kwargs: dict) -> dict[str, float]:
+    """MiB a reset of all ``n`` rows allocates at its peak (tracemalloc, after a warm-up reset), and MiB the
+    episode's arrays hold."""
+    import tracemalloc
+
+    venv = make_native(n, kwargs)
+    venv.reset(seed=0)
+    tracemalloc.start()
+    venv.reset(seed=1)
+    _, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    ep = venv.unwrapped.episode if hasattr(venv, "unwrapped") else venv.episode
+    held = sum(a.nbytes for a in vars(ep).get("_base", {}).values())
+    venv.close()
+    return {"reset_peak_mib": peak / 2**20, "episode_arrays_mib": held / 2**20}
+
+
+def random_scenarios(n: int) -> dict:
+    """The training mix against the default env at ``n`` rows: reset, whole episode, memory."""
+    resets = {name: time_reset(n, kwargs) for name, kwargs in RESET_SCENARIOS.items()}
+    default_episode, mix_episode = time_episode(n, {}), time_episode(n, TRAINING_MIX)
+    out = {
+        "num_envs": n,
+        "vector_reset_all_rows_s_by_scenario": resets,
+        "training_mix": TRAINING_MIX,
+        "training_mix_reset_s": resets["reachable, road, random δ, variation"],
+        "default_episode_s": default_episode,
+        "training_mix_episode_s": mix_episode,
+        "ratio_training_mix_episode_over_default": mix_episode / default_episode,
+        "training_mix_memory": reset_memory(n, TRAINING_MIX),
+        "default_memory": reset_memory(n, {}),
+    }
+    for name, seconds in resets.items():
+        print(f"reset of all {n} rows, {name}: {seconds:.2f} s (target <= 0.2 s)")
+    print(
+        f"one whole episode of {n} rows: default {default_episode:.2f} s, training mix {mix_episode:.2f} s, "
+        f"ratio {mix_episode / default_episode:.2f} (target <= 1.5)"
+    )
+    for name in ("default", "training_mix"):
+        m = out[f"{name}_memory"]
+        print(
+            f"memory of a reset of {n} rows, {name}: peak {m['reset_peak_mib']:.0f} MiB allocated, "
+            f"episode arrays {m['episode_arrays_mib']:.0f} MiB"
+        )
+    return out
 
 
 def time_reset(n: int, kwargs: dict) -> float:
     """Seconds for one reset of all ``n`` rows of the native vector env (after a first, warm-up reset)."""
-    venv = gym.make_vec(mr_env.ENV_ID, num_envs=n, vectorization_mode="vector_entry_point", **kwargs)
+    venv = make_native(n, kwargs)
     venv.reset(seed=0)
     t0 = time.perf_counter()
     venv.reset(seed=1)
@@ -135,7 +209,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--repeats", type=int, default=5, help="repeats; the median is reported (default 5)")
     parser.add_argument("--num-envs", type=int, default=1024, help="vector env batch size (default 1024)")
     parser.add_argument("--json", type=Path, help="write the figures to this JSON file")
+    parser.add_argument("--only-random", action="store_true", help="only the resets, episodes and memory")
     args = parser.parse_args(argv)
+    if args.only_random:
+        result = {**random_scenarios(args.num_envs), "python": platform.python_version()}
+        if args.json:
+            write_json(args.json, result)
+        return 0
 
     parser_steps = args.steps
     pendulum, pendulum_amortised = time_env("Pendulum-v1", parser_steps, args.repeats)
@@ -148,8 +228,8 @@ def main(argv: list[str] | None = None) -> int:
     vec_steps = max(200, parser_steps // 20)
     cartpole = time_vector(lambda: CartPoleVectorEnv(num_envs=args.num_envs), vec_steps, args.repeats)
     vector = time_vector(lambda: gym.make_vec(mr_env.ENV_ID, num_envs=args.num_envs), vec_steps, args.repeats)
-    resets = {name: time_reset(args.num_envs, kwargs) for name, kwargs in RESET_SCENARIOS.items()}
-    reset_s = resets["default"]
+    random = random_scenarios(args.num_envs)
+    reset_s = random["vector_reset_all_rows_s_by_scenario"]["default"]
     cascade_1 = time_policy(1, max(1000, parser_steps // 4), args.repeats)
     cascade_n = time_policy(args.num_envs, max(50, parser_steps // 200), args.repeats)
     result = {
@@ -163,7 +243,7 @@ def main(argv: list[str] | None = None) -> int:
         "mrdamper_vector_steps_per_s": vector,
         "ratio_vector_over_cartpole": vector / cartpole,
         "vector_reset_all_rows_s": reset_s,
-        "vector_reset_all_rows_s_by_scenario": resets,
+        **random,
         "reset_scenarios": RESET_SCENARIOS,
         "pendulum_us_per_step_with_resets": pendulum_amortised,
         "mrdamper_hammerstein_us_per_step_with_resets": ours_amortised,
@@ -190,11 +270,6 @@ def main(argv: list[str] | None = None) -> int:
         f"{mr_env.ENV_ID + ' (native vector, within episodes)':<48} {vector:>10.3g}   "
         f"ratio {vector / cartpole:.2f} (target >= 0.5)"
     )
-    for name, seconds in resets.items():
-        print(
-            f"reset of all {args.num_envs} rows, {name}: {seconds:.2f} s "
-            f"(once per episode of {EPISODE_STEPS} steps; target <= 0.2 s)"
-        )
     print(
         f"\ncascade policy: {cascade_1:.1f} µs/step (one observation), "
         f"{cascade_n:.2f} µs/step per row at N = {args.num_envs}"

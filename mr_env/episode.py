@@ -224,6 +224,8 @@ class EpisodeSignals:
         self.has_memory = self.has_band and bool(getattr(plant, "has_memory", False))
         #: series evaluated a window at a time (else an episode is one window: an offline response from rest)
         self.windowed = not self.has_band or self.has_memory
+        if self.has_band:  # the band's filters (G(s), the coil lag): import them here, not at the first reset
+            import scipy.signal  # noqa: F401
         check_episode_memory(t.size, n)
         self.components = [self._per_row(c) for c in (reference, disturbance, excitation)]
         self._shared: dict[int, tuple[np.ndarray, ...]] = {}
