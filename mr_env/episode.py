@@ -309,6 +309,8 @@ class EpisodeSignals:
         return base[start:stop, 0] if name in self.shared_series else base[start:stop, sel].T
 
     def _per_row(self, component: Any) -> list[Any]:
+        if hasattr(component, "for_rows"):  # one component per row (RowExcitations)
+            return component.for_rows(self.n)
         if getattr(component, "random", True):
             return [component] + [copy.deepcopy(component) for _ in range(self.n - 1)]
         return [component] * self.n
@@ -340,8 +342,8 @@ class EpisodeSignals:
     def _window_of(self, comps: list[Any], rows: np.ndarray, what: str, start: int, stop: int) -> list[np.ndarray]:
         """The component outputs for ``rows`` on the samples [start, stop): (m, w) arrays, or (w,) for a shared
         deterministic one."""
-        if not getattr(comps[rows[0]], "random", True):
-            return list(self._evaluate(comps[rows[0]], what, start, stop))
+        if comps[0] is comps[-1] and not getattr(comps[0], "random", True):  # one deterministic component for all
+            return list(self._evaluate(comps[0], what, start, stop))
         outs = [self._evaluate(comps[r], what, start, stop) for r in rows]
         return [np.stack([o[i] for o in outs]) for i in range(len(outs[0]))]
 

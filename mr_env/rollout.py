@@ -13,10 +13,12 @@ compute time per step and env (µs).
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from gymnasium.vector.utils import batch_space
 
 from mr_env.metrics import tracking_metrics
 
@@ -39,12 +41,17 @@ class Episode:
     infeasible: np.ndarray
 
 
-def run_policy(venv: Any, policy: Any, seed: int = 0) -> Episode:
-    """One episode on every row of the vector env with SB3's predict protocol; returns the traces."""
+def run_policy(venv: Any, policy: Any, seed: int = 0, progress: Callable[[int], Any] | None = None) -> Episode:
+    """One episode on every row of the vector env (or a :class:`VectorEnvBatch`) with SB3's predict protocol;
+    returns the traces. ``progress(k)`` is called every :data:`PROGRESS_STEPS` steps with the steps done since
+    its last call (and with the rest at the end)."""
     obs, infos = venv.reset(seed=seed)
     n, T = venv.num_envs, venv.n_steps
-    out = {k: np.empty((T, n)) for k in ("reference", "reference_raw", "force", "current", "velocity", "rewards")}
-    ep = venv.episode
+    out = {k: np.empty((T, n)) for k in _TRACES}
+    episodes = getattr(venv, "episodes", None) or [venv.episode]
+    # the series as far as the steps have evaluated them (reading ``episode.reference_raw`` would evaluate the
+    # whole episode at once)
+    raw, vel = ([e.views[k] for e in episodes] for k in ("reference_raw", "v"))
     state, start = None, np.ones(n, dtype=bool)
     spent = 0.0
     for k in range(T):
@@ -57,9 +64,119 @@ def run_policy(venv: Any, policy: Any, seed: int = 0) -> Episode:
         out["force"][k] = infos["force"]
         out["reference"][k] = infos["reference"]
         out["current"][k] = infos["action_physical"]
-        out["reference_raw"][k] = ep.reference_raw[:, k + 1]
-        out["velocity"][k] = ep.v[:, k + 1]
-    return Episode(t=venv.config.t_grid[1:], policy_us=spent / (T * n) * 1e6, infeasible=ep.infeasible.copy(), **out)
+        _column(out["reference_raw"][k], raw, k + 1)
+        _column(out["velocity"][k], vel, k + 1)
+        if progress is not None and (k + 1) % PROGRESS_STEPS == 0:
+            progress(PROGRESS_STEPS)
+    if progress is not None and T % PROGRESS_STEPS:
+        progress(T % PROGRESS_STEPS)
+    infeasible = np.concatenate([e.infeasible for e in episodes])
+    return Episode(t=venv.config.t_grid[1:], policy_us=spent / (T * n) * 1e6, infeasible=infeasible, **out)
+
+
+#: steps between two calls of :func:`run_policy`'s ``progress``
+PROGRESS_STEPS = 500
+
+
+def _column(out: np.ndarray, series: list[np.ndarray], k: int) -> None:
+    """Sample ``k`` of the (rows, T + 1) ``series`` one after the other into ``out``."""
+    i = 0
+    for s in series:
+        out[i : i + s.shape[0]] = s[:, k]
+        i += s.shape[0]
+
+
+_TRACES = ("reference", "reference_raw", "force", "current", "velocity", "rewards")
+
+
+def split_episode(ep: Episode, sizes: list[int]) -> list[Episode]:
+    """The batch ``ep`` as the episodes of consecutive row blocks of ``sizes`` rows (views of its traces)."""
+    out, i = [], 0
+    for m in sizes:
+        cols = slice(i, i + m)
+        traces = {f: getattr(ep, f)[:, cols] for f in _TRACES}
+        out.append(Episode(t=ep.t, policy_us=ep.policy_us, infeasible=ep.infeasible[cols], **traces))
+        i += m
+    return out
+
+
+class VectorEnvBatch:
+    """Native vector envs of one controller interface stepped as one batch, their rows side by side in order
+    (several scenarios under one batched ``predict``): ``reset(seed=s)`` resets every env with seed s (its rows
+    s, s + 1, … as on its own; an env of ``blocks`` equal blocks of rows seeds each block so), so each block's
+    rows are the episodes it gives alone. Attributes not defined here are the first env's: the interface a
+    policy reads (sample time, observation scales, action range, I_max, G(s), the episode length), which every
+    env must share.
+
+    Args:
+        envs: the native vector envs (``MRDamperForceTrackingVectorEnv``).
+        blocks: per env, the number of equally seeded blocks its rows form (default 1 each; e.g. the
+            scenarios of a :class:`mr_env.signals.RowExcitations` env).
+    """
+
+    #: what every env of a batch must share
+    INTERFACE = ("ts", "obs_scales", "action_low", "action_high", "current_max", "linear_params", "n_steps")
+
+    def __init__(self, envs: list[Any], blocks: list[int] | None = None) -> None:
+        if not envs:
+            raise ValueError("VectorEnvBatch needs at least one vector env")
+        self.envs = list(envs)
+        self.blocks = [1] * len(self.envs) if blocks is None else [int(b) for b in blocks]
+        if len(self.blocks) != len(self.envs) or any(
+            b < 1 or e.num_envs % b for e, b in zip(self.envs, self.blocks, strict=False)
+        ):
+            raise ValueError(
+                f"blocks must give, per env, a positive number of equal row blocks that divides its rows; got "
+                f"{blocks!r} for envs of {[e.num_envs for e in self.envs]} rows"
+            )
+        first = self.envs[0]
+        for e in self.envs[1:]:
+            differ = [a for a in self.INTERFACE if getattr(e, a, None) != getattr(first, a, None)]
+            if differ:
+                raise ValueError(
+                    f"the envs of a batch must share the controller interface; they differ in {', '.join(differ)}"
+                )
+        self.sizes = [int(e.num_envs) for e in self.envs]
+        self.num_envs = sum(self.sizes)
+        self.episodes = [e.episode for e in self.envs]
+        self.single_observation_space = first.single_observation_space
+        self.single_action_space = first.single_action_space
+        self.observation_space = batch_space(first.single_observation_space, self.num_envs)
+        self.action_space = batch_space(first.single_action_space, self.num_envs)
+        bounds = np.cumsum([0, *self.sizes])
+        self._slices = [slice(int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:], strict=True)]
+
+    def __getattr__(self, name: str) -> Any:
+        if name.startswith("__") or name == "envs":
+            raise AttributeError(name)
+        return getattr(self.envs[0], name)
+
+    @property
+    def unwrapped(self) -> VectorEnvBatch:
+        return self
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        results = []
+        for e, b in zip(self.envs, self.blocks, strict=True):
+            block = e.num_envs // b
+            seeds = seed if b == 1 or seed is None else [int(seed) + i for i in range(block)] * b
+            results.append(e.reset(seed=seeds, options=options))
+        return self._joined(results, 1)
+
+    def step(self, actions: np.ndarray):
+        actions = np.asarray(actions)
+        return self._joined([e.step(actions[sl]) for e, sl in zip(self.envs, self._slices, strict=True)], 4)
+
+    @staticmethod
+    def _joined(results: list[tuple], n_arrays: int) -> tuple:
+        """The envs' results side by side: the first ``n_arrays`` items concatenated, then the infos key by key."""
+        arrays = [np.concatenate([r[j] for r in results]) for j in range(n_arrays)]
+        infos = {key: np.concatenate([r[-1][key] for r in results]) for key in results[0][-1]}
+        return (*arrays, infos)
+
+    def close(self) -> None:
+        for e in self.envs:
+            e.close()
 
 
 def episode_metrics(ep: Episode, settle: float, current_max: float | None) -> list[dict[str, float]]:

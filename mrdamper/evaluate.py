@@ -26,7 +26,7 @@ import itertools
 import json
 import sys
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, astuple, dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -39,7 +39,8 @@ from agents.policy import AgentFolder  # importing agents registers the shipped 
 from controllers.registry import make_policy, policy_names
 from controllers.table1 import _grid
 from mr_env.plants import VARIATIONS, plant_names
-from mr_env.rollout import METRICS, Episode, episode_metrics, run_policy
+from mr_env.rollout import METRICS, Episode, VectorEnvBatch, episode_metrics, run_policy, split_episode
+from mr_env.signals import RowExcitations
 from mr_env.signals.disturbances import DISTURBANCES
 from mr_env.signals.references import REFERENCES
 
@@ -164,33 +165,65 @@ def evaluate(
     progress: bool = True,
     keep: Callable[[Scenario, str], bool] | None = None,
 ) -> tuple[list[dict[str, Any]], dict[tuple[str, str], Episode]]:
-    """Run every policy on every scenario; returns result rows (mean over seeds, with the spread) and the
-    traces of the scenarios/policies ``keep`` selects (default all)."""
-    results, traces = [], {}
+    """Run every policy on every scenario; returns result rows (mean over seeds, with the spread), scenario by
+    scenario, and the traces of the scenarios/policies ``keep`` selects (default all).
+
+    The scenarios that share the controller interface (all of the built-in ones) run as the rows of one batch
+    (:class:`mr_env.rollout.VectorEnvBatch`: each scenario's own vector env of ``seeds`` rows, seeded 0 … S-1),
+    so a policy is built once for them and its batched ``predict`` serves every row at each step; each row's
+    episode is the one its scenario gives alone."""
     names = list(policies) + list(agents)
-    bar = tqdm(total=len(scenarios) * len(names), desc="evaluate", unit="run", disable=not progress, file=sys.stderr)
-    for sc in scenarios:
-        venv = gym.make_vec(ENV_ID, num_envs=seeds, **sc.env_kwargs(duration))
-        for name in names:
-            bar.set_postfix_str(f"{sc.name} {name}")
-            agent = agents.get(name)
+    # scenarios that differ only in their excitation share one env (RowExcitations: one block of seeds each)
+    cells: dict[tuple, list[int]] = {}
+    for i, sc in enumerate(scenarios):
+        cells.setdefault(astuple(replace(sc, excitation="")), []).append(i)
+    venvs, blocks, members_of = [], [], []
+    for members in cells.values():
+        kwargs = scenarios[members[0]].env_kwargs(duration)
+        kwargs.pop("excitation_kwargs")
+        rows = [EXCITATIONS[scenarios[i].excitation] for i in members for _ in range(seeds)]
+        kwargs["excitation"] = RowExcitations(rows)
+        venvs.append(gym.make_vec(ENV_ID, num_envs=seeds * len(members), **kwargs))
+        blocks.append(len(members))
+        members_of.append(members)
+    # envs that share the controller interface (all of the built-in ones) are stepped as one batch
+    groups: dict[tuple, list[int]] = {}
+    for j, venv in enumerate(venvs):
+        groups.setdefault(tuple(repr(getattr(venv, a, None)) for a in VectorEnvBatch.INTERFACE), []).append(j)
+    batches = [
+        ([i for j in envs for i in members_of[j]], VectorEnvBatch([venvs[j] for j in envs], [blocks[j] for j in envs]))
+        for envs in groups.values()
+    ]
+    steps = sum(b.n_steps for _, b in batches) * len(names)
+    bar = tqdm(total=steps, desc="evaluate", unit="step", disable=not progress, file=sys.stderr, unit_scale=True)
+    rows: dict[tuple[int, str], dict[str, Any]] = {}
+    traces: dict[tuple[str, str], Episode] = {}
+    for name in names:
+        agent = agents.get(name)
+        for members, batch in batches:
+            bar.set_postfix_str(f"{name} on {len(members)} scenario(s)")
             if agent is None:
-                policy = make_policy(name, venv)
+                policy = make_policy(name, batch)
             else:
-                policy = agent.load_for(venv) if hasattr(agent, "load_for") else agent
-            ep = run_policy(venv, policy)
-            per_seed = episode_metrics(ep, settle, venv.current_max)
-            row: dict[str, Any] = {"scenario": sc.name, **asdict(sc), "policy": name, "seeds": seeds}
-            for key in METRICS:
-                vals = np.array([r[key] for r in per_seed])
-                row[key] = float(np.mean(vals))
-                row[key + "_std"] = float(np.std(vals))
-            results.append(row)
-            if keep is None or keep(sc, name):
-                traces[(sc.name, name)] = ep
-            bar.update()
-        venv.close()
+                policy = agent.load_for(batch) if hasattr(agent, "load_for") else agent
+            episodes = split_episode(run_policy(batch, policy, progress=bar.update), [seeds] * len(members))
+            for i, ep in zip(members, episodes, strict=True):
+                sc = scenarios[i]
+                per_seed = episode_metrics(ep, settle, batch.current_max)
+                row: dict[str, Any] = {"scenario": sc.name, **asdict(sc), "policy": name, "seeds": seeds}
+                for key in METRICS:
+                    vals = np.array([r[key] for r in per_seed])
+                    row[key] = float(np.mean(vals))
+                    row[key + "_std"] = float(np.std(vals))
+                rows[(i, name)] = row
+                if keep is None or keep(sc, name):
+                    traces[(sc.name, name)] = ep
     bar.close()
+    for venv in venvs:
+        venv.close()
+    results = [rows[(i, name)] for i in range(len(scenarios)) for name in names]
+    order = [(sc.name, name) for sc in scenarios for name in names]
+    traces = {key: traces[key] for key in order if key in traces}
     return results, traces
 
 

@@ -488,6 +488,46 @@ class MixedExcitation(Excitation):
         return f"MixedExcitation({self.members!r}, weights={self.weights.tolist()!r})"
 
 
+class RowExcitations(Excitation):
+    """Excitations assigned to the rows of a vector env in order: row i moves with ``members[i]`` (its own copy),
+    e.g. several scenarios of an evaluation as the rows of one env. Each row draws from its own generator as
+    the member alone would, so a row's episode is the one its member gives in an env of its own.
+
+    Args:
+        members: one excitation per row (names as in :data:`EXCITATIONS`, ``(name, kwargs)`` pairs or
+            instances); the env's ``num_envs`` must equal their number.
+    """
+
+    random = True
+
+    def __init__(self, members: Sequence[Any]) -> None:
+        self.members = [
+            make_excitation(m[0], **m[1]) if isinstance(m, tuple) and len(m) == 2 else make_excitation(m)
+            for m in members
+        ]
+        if not self.members:
+            raise ValueError("RowExcitations: members must name at least one excitation (one per row)")
+
+    def for_rows(self, n: int) -> list[Any]:
+        """The rows' excitations (copies of the members) for an env of ``n`` rows."""
+        import copy
+
+        if n != len(self.members):
+            raise ValueError(
+                f"RowExcitations: {len(self.members)} member(s) for an env of {n} row(s); give one per row"
+            )
+        return [copy.deepcopy(m) for m in self.members]
+
+    def __call__(self, t: float) -> tuple[float, float]:
+        raise TypeError("RowExcitations moves the rows of a vector env; use one of its members on its own")
+
+    def evaluate(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        raise TypeError("RowExcitations moves the rows of a vector env; use one of its members on its own")
+
+    def __repr__(self) -> str:
+        return f"RowExcitations({self.members!r})"
+
+
 class ExcitationRegistry(SignalRegistry):
     """:class:`~mr_env.signals.references.SignalRegistry` for excitations: ``None`` means ``"none"`` and a
     plain function ``f(t) -> (x, v)`` is wrapped as :class:`CallableExcitation`."""
