@@ -161,6 +161,10 @@ class AgentPolicy:
         self._composer: ActionComposer | None = None
         self._count = np.zeros(0, dtype=int)
         self._held = np.zeros((0, 1), dtype=np.float32)
+        #: rows inferred together (None: the whole batch): a matrix product's rounding depends on how many rows
+        #: it has, so a batch of several envs' rows (``mrdamper evaluate``) infers each env's block on its own
+        #: and every row gets the numbers its env alone gives
+        self.row_block: int | None = None
 
     def normalize(self, obs: np.ndarray) -> np.ndarray:
         """VecNormalize's observation normalisation (none without statistics)."""
@@ -210,11 +214,14 @@ class AgentPolicy:
         """The model's actions (n, 1) for the normalised stacked ``obs``; a recurrent model's state advances
         for the rows in ``act`` only."""
         n = obs.shape[0]
-        if self.fast is not None and deterministic:
-            return self.fast(obs).reshape(n, 1)
         if not self.recurrent:
-            a, _ = self.model.predict(obs, deterministic=deterministic)
-            return np.asarray(a, dtype=np.float32).reshape(n, 1)
+            if self.fast is not None and deterministic:
+                infer = self.fast
+            else:
+                infer = lambda o: self.model.predict(o, deterministic=deterministic)[0]  # noqa: E731
+            b = self.row_block or n
+            blocks = [np.asarray(infer(obs[i : i + b]), dtype=np.float32).reshape(-1, 1) for i in range(0, n, b)]
+            return blocks[0] if len(blocks) == 1 else np.concatenate(blocks)
         a, state = self.model.predict(obs, state=self._lstm, episode_start=start, deterministic=deterministic)
         if self._lstm is None or act.all():
             self._lstm = state

@@ -206,6 +206,8 @@ def evaluate(
                 policy = make_policy(name, batch)
             else:
                 policy = agent.load_for(batch) if hasattr(agent, "load_for") else agent
+            if hasattr(policy, "row_block"):  # each scenario's rows inferred on their own, as alone
+                policy.row_block = seeds
             episodes = split_episode(run_policy(batch, policy, progress=bar.update), [seeds] * len(members))
             for i, ep in zip(members, episodes, strict=True):
                 sc = scenarios[i]
