@@ -96,10 +96,13 @@ def test_mpc_is_near_the_limit_on_the_hammerstein_plant():
 
 
 def test_mpc_on_the_linear_block_tracks_with_preview():
-    venv = gym.make_vec(ENV, num_envs=1, plant="linear", reference="triangle", preview=100, duration=0.3)
-    mpc = episode_metrics(run_policy(venv, MpcPolicy.from_env(venv, horizon=0.01)), 0.1, None)[0]
-    eso_smc = episode_metrics(run_policy(venv, EsoSmcPolicy.from_env(venv)), 0.1, None)[0]
+    venv = gym.make_vec(ENV, num_envs=1, plant="linear", reference="triangle", preview=20, duration=1.0)
+    # Table I's mpc-preview: one command per sample over 2 ms, the linear-block ESO bandwidth
+    policy = MpcPolicy.from_env(venv, omega_o=20000.0, block=1, horizon=0.002, smoothing=0.0, regularization=1e-6)
+    mpc = episode_metrics(run_policy(venv, policy), 0.5, None)[0]
+    eso_smc = episode_metrics(run_policy(venv, EsoSmcPolicy.from_env(venv)), 0.5, None)[0]
     assert mpc["max_error"] < 0.5 * eso_smc["max_error"] and mpc["rmse"] < eso_smc["rmse"]
+    assert mpc["max_error"] < 0.402  # the paper's Table I triangle maximum, which the ESO-SMC misses
 
 
 def test_mpc_rows_are_independent_and_restart():
