@@ -8,7 +8,7 @@ the episode's motion, δ and reference are known the force is an explicit functi
 (the coil lag u_{k} = ρ u_{k-1} + (1 - ρ) i_k, the memory's coefficients a_k along the motion, the episode's
 plant-variation scales y_s, v_s, and G(s) discretised exactly). The best currents in [0, I_max]^T,
 
-    min_i  Σ_{t_k ≥ settle} (F*_k - F_k)²,
+    min_i  Σ_{t_k ≥ settle} (F*_k - F_k)²   (+ 10⁻³ × the same sum before settle, for a sane start-up),
 
 are a smooth box-constrained least-squares problem; :class:`LimitProblem` solves it with L-BFGS-B (Byrd, Lu,
 Nocedal, Zhu 1995) and the exact gradient by the adjoint method: the transpose of a causal linear filter is the
@@ -46,6 +46,8 @@ from mr_env.plants.linear_block import LinearBlockParams, discrete_tf, zoh_discr
 
 #: default settle time (s) before which errors are not counted (the evaluation's default)
 DEFAULT_SETTLE = 0.1
+#: weight of the squared error before settle, relative to after (see :func:`episode_problem`)
+PRE_SETTLE_WEIGHT = 1e-3
 
 
 @dataclass
@@ -85,7 +87,8 @@ class LimitProblem:
     Args:
         reference: F* at t_1 .. t_T (T,) (N), the feasible reference the env rewards.
         delta: δ held over each sample (T,) (N).
-        weight: 1 where the error counts (after settle), 0 elsewhere (T,).
+        weight: the squared error's weight per sample (T,), ≥ 0: full (1) where the metric counts it (after settle),
+            smaller or 0 elsewhere; the solution's RMSE and max |e| are over the full-weight samples.
         linear: G(s); ts: sample time (s).
         low, high: the action's bounds (A for a current, N for the linear block's force command).
         memory: the gated model's coefficients (T, 3) (N) of w = a0 + a1 c + a2 c² along the episode's motion;
@@ -236,7 +239,7 @@ class LimitProblem:
         ``pg0``, default the last :meth:`solve`'s projected gradient at its start)."""
         pg0 = pg0 or getattr(self, "_pg0", 1.0)
         force = self.forward(action)
-        mask = self.weight > 0
+        mask = self.weight >= self.weight.max()  # the metric's samples (full weight)
         e = (self.reference - force)[mask]
         _, g = self.objective(action)
         kkt = float(np.max(np.abs(self.projected_gradient(action, g)))) / pg0
@@ -288,7 +291,9 @@ def episode_problem(env: Any, row: int = 0, settle: float = DEFAULT_SETTLE, mode
     ep, plant = base.episode, base.plant
     T = base.n_steps
     t = base.config.t_grid[1:]
-    weight = window_mask(t, (settle, float(t[-1]))).astype(float)
+    # the error after settle is the metric; the start-up transient before it gets a small weight, so the
+    # replay's return (which counts every sample) is not thrown away on samples the RMSE ignores
+    weight = np.where(window_mask(t, (settle, float(t[-1]))), 1.0, PRE_SETTLE_WEIGHT)
     low, high = float(plant.action_low), float(plant.action_high)
     common = {
         "reference": ep.reference[row, 1 : T + 1],
@@ -342,18 +347,28 @@ class OraclePolicy:
     is_bound = True
 
     def __init__(self, env: Any, settle: float = DEFAULT_SETTLE, model: Any = None, maxiter: int = 500) -> None:
-        base = _base(env)
         self.env = env
         self.settle = float(settle)
         self.maxiter = int(maxiter)
-        plant = base.plant
-        self.model = model
-        if plant.action_unit == "A" and not getattr(base.episode, "has_memory", False) and model is None:
-            from mr_env.plants.rnn import load_model
+        #: (env, row) of each of the policy's rows: a single or vector env's own, or those of the envs of a
+        #: :class:`mr_env.rollout.VectorEnvBatch` side by side
+        envs = getattr(env, "envs", None) or [_base(env)]
+        self._rows = [(e, r) for e in envs for r in range(int(getattr(e, "num_envs", 1)))]
+        self._T = int(_base(env).n_steps)
+        # a plant without its own memory (the rig) gets the identified model's optimal currents (not a bound)
+        self._model = {}
+        for e in envs:
+            own = e.plant.action_unit != "A" or getattr(e.episode, "has_memory", False)
+            if model is None and not own:
+                from mr_env.plants.rnn import load_model
 
-            self.model = load_model("forward", ts=base.ts)
-        #: True where the replay is the plant's limit, False where it is a model-optimal replay (a mismatched plant)
-        self.is_bound = self.model is None
+                model = load_model("forward", ts=e.ts)
+            self._model[id(e)] = None if own else model
+        self.model = model
+        #: True where the replay is the plant's limit for every row, False where some row is a model-optimal
+        #: replay (a mismatched plant); per row: :attr:`row_is_bound`
+        self.row_is_bound = [self._model[id(e)] is None for e, _ in self._rows]
+        self.is_bound = all(self.row_is_bound)
         self.solutions: dict[int, LimitSolution] = {}
         self._cache: dict[bytes, tuple[np.ndarray, LimitSolution]] = {}
         self._actions: np.ndarray | None = None
@@ -364,23 +379,22 @@ class OraclePolicy:
 
     def solve_rows(self, rows: np.ndarray) -> None:
         """Solve the problems of ``rows`` of the env's present episode."""
-        base = _base(self.env)
-        n, T = int(getattr(base, "num_envs", 1)), base.n_steps
+        n, T = len(self._rows), self._T
         if self._actions is None or self._actions.shape != (n, T):
             self._actions = np.zeros((n, T), dtype=np.float32)
-        ep = base.episode
-        hidden = getattr(ep, "hidden_current", None)
         for r in rows:
-            problem = episode_problem(self.env, int(r), self.settle, self.model)
+            e, row = self._rows[int(r)]
+            problem = episode_problem(e, row, self.settle, self._model[id(e)])
             key = problem.fingerprint()
             if key in self._cache:  # rows of one deterministic scenario are the same problem: solve it once
                 self._actions[r], self.solutions[int(r)] = self._cache[key]
                 continue
             # a reachable reference is the plant's response to a hidden current: start there (its limit is 0)
-            start = hidden[r] if hidden is not None and base.plant.action_unit == "A" else None
+            hidden = getattr(e.episode, "hidden_current", None)
+            start = hidden[row] if hidden is not None and e.plant.action_unit == "A" else None
             sol = problem.solve(start=start, maxiter=self.maxiter)
             # what the env will apply: the float32 action's current, and the force and errors that gives
-            self._actions[r], applied = quantise_action(self.env, sol.action)
+            self._actions[r], applied = quantise_action(e, sol.action)
             self.solutions[int(r)] = problem.solution(
                 applied, sol.iterations, sol.evaluations, sol.seconds, sol.converged, sol.message
             )

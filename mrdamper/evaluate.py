@@ -36,7 +36,7 @@ from tqdm.auto import tqdm
 
 import mr_env  # noqa: F401  (registers the env)
 from agents.policy import AgentFolder  # importing agents registers the shipped agents by name
-from controllers.registry import make_policy, policy_names
+from controllers.registry import make_policy, policy_entry, policy_names
 from controllers.table1 import _grid
 from mr_env.plants import VARIATIONS, plant_names
 from mr_env.results import provenance
@@ -174,34 +174,52 @@ def evaluate(
     so a policy is built once for them and its batched ``predict`` serves every row at each step; each row's
     episode is the one its scenario gives alone."""
     names = list(policies) + list(agents)
-    # scenarios that differ only in their excitation share one env (RowExcitations: one block of seeds each)
-    cells: dict[tuple, list[int]] = {}
-    for i, sc in enumerate(scenarios):
-        cells.setdefault(astuple(replace(sc, excitation="")), []).append(i)
-    venvs, blocks, members_of = [], [], []
-    for members in cells.values():
-        kwargs = scenarios[members[0]].env_kwargs(duration)
-        kwargs.pop("excitation_kwargs")
-        rows = [EXCITATIONS[scenarios[i].excitation] for i in members for _ in range(seeds)]
-        kwargs["excitation"] = RowExcitations(rows)
-        venvs.append(gym.make_vec(ENV_ID, num_envs=seeds * len(members), **kwargs))
-        blocks.append(len(members))
-        members_of.append(members)
-    # envs that share the controller interface (all of the built-in ones) are stepped as one batch
-    groups: dict[tuple, list[int]] = {}
-    for j, venv in enumerate(venvs):
-        groups.setdefault(tuple(repr(getattr(venv, a, None)) for a in VectorEnvBatch.INTERFACE), []).append(j)
-    batches = [
-        ([i for j in envs for i in members_of[j]], VectorEnvBatch([venvs[j] for j in envs], [blocks[j] for j in envs]))
-        for envs in groups.values()
-    ]
-    steps = sum(b.n_steps for _, b in batches) * len(names)
+    venvs: list[Any] = []
+
+    def make_batches(extra: dict[str, Any]) -> list[tuple[list[int], VectorEnvBatch]]:
+        """The scenarios' envs (with the env arguments ``extra`` a policy needs, e.g. a preview) in batches."""
+        # scenarios that differ only in their excitation share one env (RowExcitations: one block of seeds each)
+        cells: dict[tuple, list[int]] = {}
+        for i, sc in enumerate(scenarios):
+            cells.setdefault(astuple(replace(sc, excitation="")), []).append(i)
+        made, blocks, members_of = [], [], []
+        for members in cells.values():
+            kwargs = scenarios[members[0]].env_kwargs(duration)
+            kwargs.pop("excitation_kwargs")
+            rows = [EXCITATIONS[scenarios[i].excitation] for i in members for _ in range(seeds)]
+            kwargs["excitation"] = RowExcitations(rows)
+            made.append(gym.make_vec(ENV_ID, num_envs=seeds * len(members), **kwargs, **extra))
+            blocks.append(len(members))
+            members_of.append(members)
+        venvs.extend(made)
+        # envs that share the controller interface (all of the built-in ones) are stepped as one batch
+        groups: dict[tuple, list[int]] = {}
+        for j, venv in enumerate(made):
+            groups.setdefault(tuple(repr(getattr(venv, a, None)) for a in VectorEnvBatch.INTERFACE), []).append(j)
+        return [
+            (
+                [i for j in envs for i in members_of[j]],
+                VectorEnvBatch([made[j] for j in envs], [blocks[j] for j in envs]),
+            )
+            for envs in groups.values()
+        ]
+
+    def extra_of(name: str) -> dict[str, Any]:
+        entry = None if name in agents else policy_entry(name)
+        return dict(entry.env_kwargs or {}) if entry is not None else {}
+
+    by_extra: dict[str, list[tuple[list[int], VectorEnvBatch]]] = {}
+    for name in names:
+        key = repr(sorted(extra_of(name).items()))
+        if key not in by_extra:
+            by_extra[key] = make_batches(extra_of(name))
+    steps = sum(b.n_steps for name in names for _, b in by_extra[repr(sorted(extra_of(name).items()))])
     bar = tqdm(total=steps, desc="evaluate", unit="step", disable=not progress, file=sys.stderr, unit_scale=True)
     rows: dict[tuple[int, str], dict[str, Any]] = {}
     traces: dict[tuple[str, str], Episode] = {}
     for name in names:
         agent = agents.get(name)
-        for members, batch in batches:
+        for members, batch in by_extra[repr(sorted(extra_of(name).items()))]:
             bar.set_postfix_str(f"{name} on {len(members)} scenario(s)")
             if agent is None:
                 policy = make_policy(name, batch)
@@ -214,6 +232,8 @@ def evaluate(
                 sc = scenarios[i]
                 per_seed = episode_metrics(ep, settle, batch.current_max)
                 row: dict[str, Any] = {"scenario": sc.name, **asdict(sc), "policy": name, "seeds": seeds}
+                if getattr(policy, "row_is_bound", None) is not None:  # the limit: never ranked as a controller
+                    row["bound"] = "bound" if policy.row_is_bound[members.index(i) * seeds] else "model replay"
                 for key in METRICS:
                     vals = np.array([r[key] for r in per_seed])
                     row[key] = float(np.mean(vals))
@@ -243,11 +263,20 @@ COLUMNS = (
 )
 
 
+def _label(row: dict[str, Any]) -> str:
+    """The policy's name, with what a limit row is (a non-causal bound, or a model-optimal replay)."""
+    return f"{row['policy']} ({row['bound']}, non-causal)" if row.get("bound") else row["policy"]
+
+
 def format_tables(results: Sequence[dict[str, Any]], markdown: bool) -> str:
     """One table per scenario (mean over seeds)."""
     parts = []
     for scenario in dict.fromkeys(r["scenario"] for r in results):
-        rows = [[fmt.format(r[key]) for key, _, fmt in COLUMNS] for r in results if r["scenario"] == scenario]
+        rows = [
+            [fmt.format(_label(r) if key == "policy" else r[key]) for key, _, fmt in COLUMNS]
+            for r in results
+            if r["scenario"] == scenario
+        ]
         title = f"### {scenario}" if markdown else f"== {scenario}"
         parts.append(
             title + "\n\n" * markdown + "\n" * (not markdown) + _grid([h for _, h, _ in COLUMNS], rows, markdown)
@@ -262,7 +291,7 @@ def write_outputs(results: Sequence[dict[str, Any]], meta: dict[str, Any], direc
     md.write_text(f"# mrdamper evaluate\n\n`{meta['command']}`\n\n" + format_tables(results, markdown=True) + "\n")
     csv_path = directory / "results.csv"
     with csv_path.open("w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(results[0]))
+        w = csv.DictWriter(f, fieldnames=list(dict.fromkeys(k for r in results for k in r)), restval="")
         w.writeheader()
         w.writerows(results)
     js = directory / "results.json"
