@@ -528,8 +528,10 @@ class MRDamperForceTrackingEnv(PlantActionMap, gym.Env):
         if not self._preview:
             return obs
         ep, cfg = self.episode, self.config
+        ep.advance(self._row + k, int(cfg.preview[-1]))
         idx = cfg.preview_index(k)
-        ahead = [ep.reference[0, idx]] + [ep.x[0, idx], ep.v[0, idx]] * cfg.preview_motion
+        views = ep.views  # as far as evaluated (the property would evaluate the whole episode at every step)
+        ahead = [views["reference"][0, idx]] + [views["x"][0, idx], views["v"][0, idx]] * cfg.preview_motion
         ahead = np.concatenate(ahead) * cfg.preview_inv_scales
         return np.concatenate([obs, np.clip(ahead, -b, b).astype(np.float32)])
 

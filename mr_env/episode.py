@@ -391,10 +391,11 @@ class EpisodeSignals:
             return self.t.size
         return min(start + min(max(WINDOW_FIRST, start), WINDOW_MAX), self.t.size)
 
-    def advance(self, k: np.ndarray) -> None:
+    def advance(self, k: np.ndarray, ahead: int = 0) -> None:
         """Evaluate the windows the rows at steps ``k`` (n,) need for their next step: every row r valid on at
-        least the samples [0, k[r] + 2) (or the whole episode)."""
-        self._fill(np.minimum(np.asarray(k) + LOOKAHEAD, self.t.size), self._window_end)
+        least the samples [0, k[r] + 2 + ahead) (or the whole episode); ``ahead`` for an observation that
+        previews samples ahead."""
+        self._fill(np.minimum(np.asarray(k) + (LOOKAHEAD + ahead), self.t.size), self._window_end)
 
     def complete(self) -> None:
         """Evaluate every row's episode to its end."""

@@ -209,10 +209,12 @@ class MRDamperForceTrackingVectorEnv(PlantActionMap, VectorEnv):
         """The preview entries (n, obs_dim - 8): F* at k + j, then x and ẋ there, scaled and clipped."""
         cfg, ep = self.config, self.episode
         rows, k = self._at
+        ep.advance(np.broadcast_to(k, (self.num_envs,)), int(cfg.preview[-1]))
         idx = cfg.preview_index(k)
         if not isinstance(rows, slice):
             rows = rows[:, None]
-        series = [ep.reference] + [ep.x, ep.v] * cfg.preview_motion
+        views = ep.views  # as far as evaluated (the property would evaluate the whole episode at every step)
+        series = [views["reference"]] + [views["x"], views["v"]] * cfg.preview_motion
         ahead = np.concatenate([a[rows, idx] for a in series], axis=1) * cfg.preview_inv_scales
         return np.clip(ahead, -OBS_BOUND, OBS_BOUND)
 

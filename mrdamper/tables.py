@@ -224,6 +224,29 @@ register_table("identification", "docs/results/identification.json", align="lrrr
 register_table("identification-utfsm", "docs/results/identification-utfsm.json", align="lrrrrl")(_identification)
 
 
+@register_table("limits", "docs/results/limits.json")
+def _limits(data: dict[str, Any]) -> Rows:
+    """Each scenario's limit (bound or model-optimal replay) and every policy's RMSE (N) with its ratio to it."""
+    policies = [p for p in data["rows"][0]["mean_rmse"] if p != "oracle"]
+    header = ["scenario", "limit (N)", "limit is", *(f"{p} (N, × limit)" for p in policies), "targets"]
+    rows = []
+    for r in data["rows"]:
+        cells = [r["scenario"], _f(r["mean_rmse"]["oracle"]), "bound" if r["limit_is_bound"] else "model replay"]
+        cells += [f"{_f(r['mean_rmse'][p])} ({r['ratio_to_limit'][p]:.2f}×)" for p in policies]
+        cells.append("; ".join(f"{name} {'met' if ok else 'NOT met'}" for name, ok in r["targets"].items()))
+        rows.append(cells)
+    return header, rows
+
+
+@register_table("limits-compute", "docs/results/limits.json")
+def _limits_compute(data: dict[str, Any]) -> Rows:
+    """Compute per 10 kHz sample and env (µs, mean over the scenarios, one run) and its ratio to the cascade's."""
+    us = data["policy_us"]
+    rows = [[p, f"{v:.1f}", f"{v / us['cascade']:.2f}"] for p, v in us.items()]
+    rows.append(["oracle, slowest solve of a 1.5 s episode", f"{data['oracle_max_solve_s']:.1f} s", "–"])
+    return ["policy", "µs per sample", "÷ cascade"], rows
+
+
 @register_table("rl-control-rate", "docs/results/rl_design.json")
 def _control_rate(data: dict[str, Any]) -> Rows:
     """The cascade's own action held for k env steps: RMSE (N) and saturation per scenario."""
