@@ -99,7 +99,10 @@ def render(name: str, page: Path, root: Path = ROOT) -> str:
         data = json.loads(path.read_text())
     except (OSError, json.JSONDecodeError) as exc:
         raise ValueError(f"table {name!r}: cannot read {table.source} ({exc})") from None
-    header, rows = table.render(data)
+    try:
+        header, rows = table.render(data)
+    except (KeyError, TypeError, IndexError, ValueError) as exc:
+        raise ValueError(f"table {name!r}: {table.source} does not hold what the table reads ({exc!r})") from None
     prov = provenance_of(data, table.source)
     link = os.path.relpath(path, page.resolve().parent)
     stamp = (
@@ -202,26 +205,40 @@ def _table1(data: dict[str, Any]) -> Rows:
     return header, rows
 
 
-def _identification(data: dict[str, Any]) -> Rows:
-    """An identification benchmark JSON: each model's error on the validation tests, overall and per velocity."""
-    header = ["model", "peak velocity (m/s)", "tests", "RMSE", "max \\|e\\|", "paper target"]
+def _identification(data: dict[str, Any], by_velocity: bool = False) -> Rows:
+    """An identification benchmark JSON: each model against the paper's target (where it has one), over all
+    its validation tests, (``by_velocity``) per peak velocity, and the inverse -> forward round trip."""
+
+    def row(name: str, tests: str, max_error: float, target: str, rmse: float, unit: str) -> list[str]:
+        return [name, tests, f"{max_error:.4g} {unit}", target, f"{rmse:.4g} {unit}"]
+
+    header = ["model", "tests", "max |e|", "paper's target", "RMSE"]
     rows = []
-    for kind in ("forward", "inverse", "round_trip"):
+    for kind in ("forward", "inverse"):
         m = data.get(kind)
         if not m:
             continue
-        unit = m.get("unit", "")
-        target = m.get("target") or {}
-        bound = f"{target['bound']:g} {unit} at {target['velocity']:g} m/s" if target.get("bound") else "–"
+        unit, t = m.get("unit", ""), m.get("target")
+        if t:
+            met = "met" if t["met"] else "**not met**"
+            target = f"≤ {t['bound']:g} {unit}: {met}"
+            rows.append(row(kind, f"{t['n_tests']} at {t['velocity']:g} m/s", t["max_error"], target, t["rmse"], unit))
         o = m["overall"]
-        rows.append([kind, "all", str(o["n_tests"]), f"{o['rmse']:.3g} {unit}", f"{o['max_error']:.3g} {unit}", bound])
-        for v, b in m.get("by_velocity", {}).items():
-            rows.append(["", v, str(b["n_tests"]), f"{b['rmse']:.3g} {unit}", f"{b['max_error']:.3g} {unit}", ""])
+        rows.append(row(kind, f"all {o['n_tests']}", o["max_error"], "–", o["rmse"], unit))
+        for v, b in (m.get("by_velocity") or {}).items() if by_velocity else ():
+            rows.append(row(kind, f"{b['n_tests']} at {float(v):g} m/s", b["max_error"], "–", b["rmse"], unit))
+    rt = data.get("round_trip")
+    if rt:  # the force the forward model gives for the inverse's current
+        rows.append(
+            row("inverse → forward", f"{rt['n_tests']} constant-current", rt["force_max"], "–", rt["force_rmse"], "N")
+        )
     return header, rows
 
 
-register_table("identification", "docs/results/identification.json", align="lrrrrl")(_identification)
-register_table("identification-utfsm", "docs/results/identification-utfsm.json", align="lrrrrl")(_identification)
+register_table("identification", "docs/results/identification.json", align="llrlr")(_identification)
+register_table("identification-utfsm", "docs/results/identification-utfsm.json", align="llrlr")(
+    lambda data: _identification(data, by_velocity=True)
+)
 
 
 @register_table("rl-control-rate", "docs/results/rl_design.json")
