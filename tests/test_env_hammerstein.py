@@ -314,7 +314,8 @@ def test_render_mode_is_checked():
 
 
 def test_record_video(tmp_path):
-    pytest.importorskip("moviepy")
+    """``RecordVideo`` needs moviepy, which the plot and dev extras install (CI runs this)."""
+    pytest.importorskip("moviepy", reason="moviepy comes with the plot extra: pip install -e '.[plot]'")
     env = gym.wrappers.RecordVideo(make(render_mode="rgb_array"), str(tmp_path), episode_trigger=lambda i: True)
     constant_rollout(env, 0.0)
     env.close()

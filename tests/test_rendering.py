@@ -4,11 +4,9 @@ import subprocess
 import sys
 import warnings
 
-import gymnasium as gym
 import numpy as np
 import pytest
 
-import mr_env
 from mr_env.rendering import CURRENT_COLOUR, FORCE_COLOURS, TracePlot, _auto_range, text_mask
 
 N = 500
@@ -189,20 +187,3 @@ def test_import_is_light():
     code = "import sys, mr_env.rendering; print(sorted(m for m in ('matplotlib', 'pygame') if m in sys.modules))"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
-
-
-def test_record_video_writes_an_mp4_with_the_plot_extra(tmp_path):
-    """``RecordVideo`` needs moviepy, which the ``plot`` extra (and ``dev``) installs."""
-    pytest.importorskip("moviepy", reason="moviepy comes with the plot extra: pip install -e '.[plot]'")
-    from gymnasium.wrappers import RecordVideo
-
-    env = RecordVideo(
-        gym.make(mr_env.ENV_ID, render_mode="rgb_array", duration=0.003), str(tmp_path / "videos"), disable_logger=True
-    )
-    env.reset(seed=0)
-    truncated = False
-    while not truncated:
-        _, _, _, truncated, _ = env.step(env.action_space.sample())
-    env.close()
-    videos = list((tmp_path / "videos").glob("*.mp4"))
-    assert len(videos) == 1 and videos[0].stat().st_size > 1000
