@@ -42,4 +42,12 @@ def test_readme_quick_start_runs():
 
 def test_readme_is_a_front_door():
     assert len((ROOT / "README.md").read_bytes()) <= 12 * 1024
-    assert "../shared" not in (ROOT / "README.md").read_text()
+
+
+def test_nothing_points_outside_the_project():
+    """README, docs and package files carry what they rely on: no path into a ../shared folder."""
+    roots = ["README.md", "docs", "mr_env", "controllers", "agents", "mrdamper", "benchmarks"]
+    files = [p for r in roots for p in ([ROOT / r] if (ROOT / r).is_file() else (ROOT / r).rglob("*"))]
+    text = [p for p in files if p.is_file() and p.suffix in (".md", ".py", ".json", ".yml", ".txt", ".toml")]
+    assert len(text) > 50
+    assert [str(p.relative_to(ROOT)) for p in text if "../shared" in p.read_text(errors="replace")] == []
