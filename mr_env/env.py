@@ -322,7 +322,9 @@ class MRDamperForceTrackingEnv(PlantActionMap, gym.Env):
     ``reference_raw`` (N), ``reference_rate`` (N/s), ``reference_acc`` (N/s²), ``band_low``/``band_high``
     (N, ±inf without a band), ``force`` (true, N), ``force_measured`` (N), ``error`` (N, true, vs the
     feasible reference), ``delta`` (N, δ held over the sample), ``action_physical`` (plant unit), ``x``
-    (m), ``v`` (m/s), ``infeasible_fraction`` (of the episode); ``reset`` adds ``plant_scales``.
+    (m), ``v`` (m/s), ``infeasible_fraction`` (of the episode's samples evaluated so far — its series are
+    evaluated a window at a time, :mod:`mr_env.episode` — and of the whole episode by its last step; constant
+    where every row shares the band and the reference); ``reset`` adds ``plant_scales``.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 30}
