@@ -157,7 +157,9 @@ def _evaluate_rmse(data: dict[str, Any]) -> Rows:
     by = _results(data)
     scenarios = list(dict.fromkeys(r["scenario"] for r in data["results"]))
     policies = [p for p in dict.fromkeys(r["policy"] for r in data["results"]) if not re.search(r"-s\d+$", p)]
-    header = ["scenario (plant/reference/excitation/δ/variation)", *policies, "F* infeasible"]
+    bounds = {r["policy"] for r in data["results"] if r.get("bound")}
+    names = [f"{p} (limit, non-causal)" if p in bounds else p for p in policies]
+    header = ["scenario (plant/reference/excitation/δ/variation)", *names, "F* infeasible"]
     rows = [
         [sc, *(_f(by[(sc, p)]["rmse"]) for p in policies), f"{by[(sc, policies[0])]['infeasible']:.1%}"]
         for sc in scenarios
