@@ -47,7 +47,9 @@ TARGET_REACHABLE = 10.0  # N, every reachable-reference scenario
 TARGET_VARIATION = 1.5  # × the nominal RMSE, under temperature or degradation
 #: the baselines the cascade must beat (``mrdamper evaluate``'s), and the paper's structure shown beside them
 BASELINES = ("clipped-optimal", "inverse", "pid", "passive-off", "passive-on")
-VARIANTS = ("cascade-paper",)
+VARIANTS = ("cascade-paper", "cascade-adaptive")
+#: the variant with the plant's scales estimated online, held to the same variation target
+ADAPTIVE = "cascade-adaptive"
 #: the scenario's limit (a bound on the Hammerstein plant; a model-optimal replay on the rig)
 LIMIT = "oracle"
 
@@ -118,7 +120,7 @@ def report(scen: list[Scenario], measured: list[dict[str, float]]) -> dict[str, 
         best = min(BASELINES, key=lambda p: r[p])
         rows.append({"scenario": s.name, "rmse": r, "best_baseline": best, "lost": r["cascade"] > r[best]})
     nominal = {
-        (s.plant, s.excitation): row["rmse"]["cascade"]
+        (s.plant, s.excitation): row["rmse"]
         for s, row in zip(scen, rows, strict=True)
         if s.reference == "reachable" and s.variation == "none"
     }
@@ -132,9 +134,14 @@ def report(scen: list[Scenario], measured: list[dict[str, float]]) -> dict[str, 
         if s.reference == "reachable":
             checks.append(("≤ 10 N", cas <= TARGET_REACHABLE))
             if s.variation != "none" and (s.plant, s.excitation) in nominal:
-                ratio = cas / nominal[(s.plant, s.excitation)]
+                nom = nominal[(s.plant, s.excitation)]
+                ratio = cas / nom["cascade"]
                 row["variation_ratio"] = ratio
                 checks.append((f"{ratio:.2f}× nominal ≤ 1.5", ratio <= TARGET_VARIATION))
+                if ADAPTIVE in row["rmse"]:
+                    adaptive = row["rmse"][ADAPTIVE] / nom[ADAPTIVE]
+                    row["variation_ratio_adaptive"] = adaptive
+                    checks.append((f"adaptive {adaptive:.2f}× its nominal ≤ 1.5", adaptive <= TARGET_VARIATION))
         limit = row["rmse"].get(LIMIT)
         if limit:
             row["ratio_to_limit"] = {p: v / limit for p, v in row["rmse"].items() if p != LIMIT}

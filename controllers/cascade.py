@@ -147,6 +147,11 @@ OMEGA_O_TS = 0.16
 OMEGA_I_TS = 0.12
 #: D per A of I_max (N/A): the band width below which the current is held rather than re-solved.
 HOLD_FORCE_PER_A = 200.0
+#: the adaptive cascade's recursive least squares: forgetting factor per sample (a memory of about 1 / (1 - λ)
+#: samples), the prior covariance (the scales' prior variance, in 1/N² of regressor), the scales' bounds
+DEFAULT_FORGETTING = 0.99995
+RLS_PRIOR = 1e-8
+RLS_SCALE_MIN, RLS_SCALE_MAX = 0.3, 3.0
 
 
 class _EsoSmcOnCurrent(ObservationPolicy):
@@ -198,8 +203,12 @@ class CascadePolicy(_EsoSmcOnCurrent):
         forward: GatedModel,
         inner_bandwidth: float,
         hold_force: float,
+        adapt: bool = False,
+        forgetting: float = DEFAULT_FORGETTING,
     ) -> None:
         super().__init__(interface, current_max, observer, law)
+        if not 0.0 < forgetting <= 1.0:
+            raise ValueError(f"forgetting must lie in (0, 1], got {forgetting!r}")
         if not isinstance(forward, GatedModel):
             raise ValueError(
                 "CascadePolicy needs the gated forward model (its memory does not depend on the current, so the "
@@ -222,9 +231,16 @@ class CascadePolicy(_EsoSmcOnCurrent):
         self._prev = slice(4 + H, 7 + H)
         self._started = 7 + H
         self.state_dim = 8 + H
+        # online adaptation (adapt=True): the plant's viscous and yield scales v̂, ŷ and a bias by recursive least
+        # squares, [θ (3) | P (9)] after the rest of the state
+        self.adapt, self.forgetting = bool(adapt), float(forgetting)
+        self._theta = slice(self.state_dim, self.state_dim + 3)
+        self._cov = slice(self.state_dim + 3, self.state_dim + 12)
+        if self.adapt:
+            self.state_dim += 12
         self._steppers: dict[int, Any] = {}
         self._scalar = ScalarGatedStep(forward)
-        self.has_fast_path = True
+        self.has_fast_path = not self.adapt
         self._scale_list = self._scale.tolist()
 
     @classmethod
@@ -240,6 +256,8 @@ class CascadePolicy(_EsoSmcOnCurrent):
         eps: float = DEFAULT_EPS,
         switching: str = "sat",
         phi: float = DEFAULT_PHI,
+        adapt: bool = False,
+        forgetting: float = DEFAULT_FORGETTING,
     ) -> CascadePolicy:
         """Build from a current-driven env (``plant="hammerstein"`` or ``"rig"``) and the forward model.
 
@@ -251,6 +269,9 @@ class CascadePolicy(_EsoSmcOnCurrent):
             forward: the gated forward model, or a shipped name/path (identified at the env's ts).
             c, m, eps, switching, phi: the sliding-mode gains (:mod:`controllers.smc`).
             omega_o: ESO bandwidth (rad/s). inner_bandwidth: ω_i (rad/s). hold_force: D (N).
+            adapt: estimate the plant's viscous and yield scales online (``cascade-adaptive``): recursive least
+                squares on y = ŵ + ẑ3 ≈ v_s a0 + y_s (a1 c + a2 c²) + d with forgetting factor ``forgetting``
+                per sample; the model's coefficients are scaled by the estimates in the ESO's input and the inverse.
         """
         ts = env_interface(env).ts
         c = C_TS / ts if c is None else c
@@ -262,7 +283,7 @@ class CascadePolicy(_EsoSmcOnCurrent):
         )
         hold_force = HOLD_FORCE_PER_A * current_max if hold_force is None else hold_force
         model = check_model(forward, ts, "forward", current_max)
-        return cls(interface, current_max, observer, law, model, inner_bandwidth, hold_force)
+        return cls(interface, current_max, observer, law, model, inner_bandwidth, hold_force, adapt, forgetting)
 
     def stepper(self, n: int) -> Any:
         st = self._steppers.get(n)
@@ -341,16 +362,30 @@ class CascadePolicy(_EsoSmcOnCurrent):
         st.get_state(fw)
         coef = st.basis_coefficients
         z = state[:, :3]
+        if self.adapt:
+            theta = state[:, self._theta]
+            if fresh is not None:
+                theta[fresh] = (1.0, 1.0, 0.0)  # (the whole row is reset again below)
+                state[fresh, self._cov] = np.eye(3).reshape(-1) * RLS_PRIOR
+            gated = w_last - coef[:, 0]  # a1 c + a2 c²
+            w_last = theta[:, 0] * coef[:, 0] + theta[:, 1] * gated
         self.observer.update(z, phys[:, OBS.FORCE], w_last)
+        if self.adapt:
+            self._rls(state, np.stack([coef[:, 0], gated, np.ones_like(gated)], axis=1), w_last + z[:, 2], fresh)
         prev = state[:, self._prev]
         started = state[:, self._started] > 0.5
         # 2. the coefficients of w = a0 + a1 c + a2 c² over the next sample, extrapolated one sample
         ahead = np.where(started[:, None], 2.0 * coef - prev, coef)
         prev[...] = coef
+        if self.adapt:  # the plant's scales as estimated: v̂ a0, ŷ a1, ŷ a2
+            ahead = ahead * state[:, self._theta][:, [0, 1, 1]]
         state[:, self._started] = 1.0
         if fresh is not None:
             self._reset_rows(phys, state, fresh)
             ahead[fresh] = 0.0  # no memory yet: 0 A
+            if self.adapt:  # the nominal model to start with
+                state[fresh, self._theta] = (1.0, 1.0, 0.0)
+                state[fresh, self._cov] = np.eye(3).reshape(-1) * RLS_PRIOR
         # 3. the sliding-mode command for the nonlinear block's output (N)
         p = phys
         w_cmd = self.law(p[:, OBS.FORCE], p[:, OBS.ERROR], z[:, 1], z[:, 2], p[:, OBS.REF_RATE], p[:, OBS.REF_ACC])
@@ -368,6 +403,25 @@ class CascadePolicy(_EsoSmcOnCurrent):
         i *= self._lam / (1.0 - self._rho)
         i += u
         return np.minimum(np.maximum(i, 0.0), self.current_max)
+
+
+    def _rls(self, state: np.ndarray, phi: np.ndarray, y: np.ndarray, fresh: np.ndarray | None) -> None:
+        """One recursive-least-squares step per row on y ≈ φ·θ, θ = (v̂, ŷ, d), with forgetting; the scales are kept
+        within [RLS_SCALE_MIN, RLS_SCALE_MAX]."""
+        n = state.shape[0]
+        theta = state[:, self._theta]
+        P = state[:, self._cov].reshape(n, 3, 3)
+        Pphi = np.einsum("nij,nj->ni", P, phi)
+        gain = Pphi / (self.forgetting + np.einsum("ni,ni->n", phi, Pphi))[:, None]
+        err = y - np.einsum("ni,ni->n", phi, theta)
+        if fresh is not None:
+            err[fresh] = 0.0
+        theta += gain * err[:, None]
+        np.clip(theta[:, :2], RLS_SCALE_MIN, RLS_SCALE_MAX, out=theta[:, :2])
+        P -= np.einsum("ni,nj->nij", gain, Pphi)
+        P /= self.forgetting
+        state[:, self._theta] = theta
+        state[:, self._cov] = P.reshape(n, 9)
 
 
 class PaperCascadePolicy(_EsoSmcOnCurrent):
@@ -476,6 +530,13 @@ class PaperCascadePolicy(_EsoSmcOnCurrent):
 
 register_policy(
     "cascade", CascadePolicy.from_env, family="controllers", description="ESO-SMC + the model's inverse, coil lag"
+)
+register_policy(
+    "cascade-adaptive",
+    lambda env: CascadePolicy.from_env(env, adapt=True),
+    family="controllers",
+    default=False,
+    description="the cascade with the plant's viscous and yield scales estimated online (recursive least squares)",
 )
 register_policy(
     "cascade-paper", PaperCascadePolicy.from_env, family="controllers", default=False, description="as printed"

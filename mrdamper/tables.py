@@ -147,6 +147,11 @@ def _f(x: float, digits: int = 1) -> str:
     return f"{x:.{digits}f}"
 
 
+def _cell(row: dict[str, Any]) -> str:
+    """A policy's RMSE (N); a limit row that is not a bound (on a plant the model is not) says so."""
+    return _f(row["rmse"]) + (" (model replay)" if row.get("bound") == "model replay" else "")
+
+
 def _results(data: dict[str, Any]) -> dict[tuple[str, str], dict[str, Any]]:
     return {(r["scenario"], r["policy"]): r for r in data["results"]}
 
@@ -158,10 +163,10 @@ def _evaluate_rmse(data: dict[str, Any]) -> Rows:
     scenarios = list(dict.fromkeys(r["scenario"] for r in data["results"]))
     policies = [p for p in dict.fromkeys(r["policy"] for r in data["results"]) if not re.search(r"-s\d+$", p)]
     bounds = {r["policy"] for r in data["results"] if r.get("bound")}
-    names = [f"{p} (limit, non-causal)" if p in bounds else p for p in policies]
+    names = [f"{p} (limit: non-causal bound)" if p in bounds else p for p in policies]
     header = ["scenario (plant/reference/excitation/δ/variation)", *names, "F* infeasible"]
     rows = [
-        [sc, *(_f(by[(sc, p)]["rmse"]) for p in policies), f"{by[(sc, policies[0])]['infeasible']:.1%}"]
+        [sc, *(_cell(by[(sc, p)]) for p in policies), f"{by[(sc, policies[0])]['infeasible']:.1%}"]
         for sc in scenarios
     ]
     return header, rows

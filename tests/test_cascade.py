@@ -318,3 +318,32 @@ def test_policies_importable_from_controllers_without_torch():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "False"
+
+
+def test_adaptive_cascade_holds_its_error_under_plant_variation():
+    """``cascade-adaptive`` estimates the viscous and yield scales online: under a temperature change its error
+    stays near its nominal one, where the fixed cascade's grows."""
+    import gymnasium as gym
+
+    from controllers.registry import make_policy
+    from mr_env.rollout import episode_metrics, run_policy
+
+    def rmse(name: str, variation: str) -> float:
+        venv = gym.make_vec(
+            "MRDamperForceTracking-v0", num_envs=1, reference="reachable", excitation="road",
+            plant_variation=variation, duration=1.0,
+        )  # fmt: skip
+        return episode_metrics(run_policy(venv, make_policy(name, venv)), 0.1, 1.0)[0]["rmse"]
+
+    fixed, adaptive = rmse("cascade", "temperature"), rmse("cascade-adaptive", "temperature")
+    assert adaptive < 0.7 * fixed
+    assert adaptive < 1.5 * rmse("cascade-adaptive", "none")
+
+
+def test_adaptive_cascade_rejects_a_bad_forgetting_factor():
+    import gymnasium as gym
+
+    env = gym.make("MRDamperForceTracking-v0", duration=0.01)
+    for bad in (0.0, 1.5, float("nan")):
+        with pytest.raises(ValueError, match="forgetting"):
+            CascadePolicy.from_env(env, adapt=True, forgetting=bad)

@@ -24,7 +24,7 @@ def test_families_register_their_policies():
     assert policy_names(family="controllers", default=True) == [
         "cascade", "clipped-optimal", "inverse", "pid", "passive-off", "passive-on",
     ]  # fmt: skip
-    assert policy_names(default=False, family="controllers") == ["cascade-paper", "mpc"]
+    assert policy_names(default=False, family="controllers") == ["cascade-adaptive", "cascade-paper", "mpc"]
     assert policy_names(family="limits") == ["oracle"] and policy_entry("oracle").bound
     shipped = policy_names(family="agents")
     assert {"dagger", "residual-td3"} <= set(shipped)
@@ -50,7 +50,7 @@ def test_register_by_call_and_decorator(scratch):
 
 
 def test_registry_errors(scratch):
-    with pytest.raises(ValueError, match=r"unknown policy 'nope'; accepted: cascade, cascade-paper, clipped-optimal"):
+    with pytest.raises(ValueError, match=r"unknown policy 'nope'; accepted: cascade, cascade-adaptive, cascade-paper, clipped-optimal"):
         make_policy("nope", None)
     with pytest.raises(ValueError, match="'cascade' is already registered"):
         register_policy("cascade", lambda env: None, family="tests")
