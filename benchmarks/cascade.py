@@ -21,6 +21,7 @@ excitations sine-0.052 … sine-0.524, road × variations none, temperature, deg
 
     python benchmarks/cascade.py --json results/cascade.json            # the table (about 10 min, 2 jobs)
     python benchmarks/cascade.py --sweep 16 --duration 0.6 --seeds 1    # the sweep (about 8 min)
+    python benchmarks/cascade.py --variation --json docs/results/cascade.json   # the variation target only
 """
 
 from __future__ import annotations
@@ -99,11 +100,16 @@ def _progress(it: Any, total: int | None = None) -> Any:
 def table(args: argparse.Namespace) -> dict[str, Any]:
     """Run every policy on every scenario, then :func:`report`."""
     scen = scenarios()[: args.limit]
-    policies = ("cascade", *BASELINES, *VARIANTS, LIMIT)
+    policies: tuple[str, ...] = ("cascade", *BASELINES, *VARIANTS, LIMIT)
+    if args.variation:  # the plant-variation target only: the reachable scenarios, the cascade and its adaptive form
+        scen = [s for s in scen if s.reference == "reachable"]
+        policies = ("cascade", ADAPTIVE)
     jobs = [(s, p, args.seeds, args.duration, None) for s in scen for p in policies]
     values = iter(run_all(jobs, args.jobs))
     measured = [{p: next(values) for p in policies} for _ in scen]
     out = report(scen, measured)
+    if args.variation:
+        return {"seeds": args.seeds, "duration_s": args.duration, **out}
     bound = lag_bound(args.seeds, args.duration)
     print(
         f"hammerstein/sine/sine-0.131: {bound['share_saturated']:.0%} of the cascade's squared error accrues with the "
@@ -117,8 +123,10 @@ def report(scen: list[Scenario], measured: list[dict[str, float]]) -> dict[str, 
     return its rows, the scenarios lost and the targets missed."""
     rows = []
     for s, r in zip(scen, measured, strict=True):
-        best = min(BASELINES, key=lambda p: r[p])
-        rows.append({"scenario": s.name, "rmse": r, "best_baseline": best, "lost": r["cascade"] > r[best]})
+        measured_baselines = [p for p in BASELINES if p in r]
+        best = min(measured_baselines, key=lambda p: r[p]) if measured_baselines else None
+        lost = best is not None and r["cascade"] > r[best]
+        rows.append({"scenario": s.name, "rmse": r, "best_baseline": best, "lost": lost})
     nominal = {
         (s.plant, s.excitation): row["rmse"]
         for s, row in zip(scen, rows, strict=True)
@@ -130,6 +138,7 @@ def report(scen: list[Scenario], measured: list[dict[str, float]]) -> dict[str, 
     missed = []
     for s, row in zip(scen, rows, strict=True):
         cas, best = row["rmse"]["cascade"], row["best_baseline"]
+        best_rmse = row["rmse"][best] if best else float("nan")
         checks = []
         if s.reference == "reachable":
             checks.append(("≤ 10 N", cas <= TARGET_REACHABLE))
@@ -154,7 +163,7 @@ def report(scen: list[Scenario], measured: list[dict[str, float]]) -> dict[str, 
         paper = row["rmse"].get("cascade-paper", float("nan"))
         lost = "LOST" if row["lost"] else "    "
         lim = f"{limit:7.1f} {'bound' if s.plant == 'hammerstein' else 'replay'}" if limit else " " * 13
-        print(f"{s.name:52s} {cas:8.1f} {best:>15s} {row['rmse'][best]:8.1f}  {lost}  {paper:7.1f} {lim}  {text}")
+        print(f"{s.name:52s} {cas:8.1f} {best or '–':>15s} {best_rmse:8.1f}  {lost}  {paper:7.1f} {lim}  {text}")
     lost = sum(r["lost"] for r in rows)
     behind = [r["scenario"] for r in rows if r["rmse"]["cascade"] > r["rmse"].get("cascade-paper", float("inf"))]
     print(f"\nscenarios lost to a baseline: {lost} of {len(rows)}; targets missed: {len(missed)}")
@@ -248,6 +257,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
     parser.add_argument("--json", type=Path, help="write the figures to this JSON file")
     parser.add_argument("--limit", type=int, help="only the first LIMIT scenarios (a smoke test)")
+    parser.add_argument(
+        "--variation", action="store_true", help="only the plant-variation target: cascade and cascade-adaptive"
+    )
     args = parser.parse_args(argv)
     if args.seeds < 1 or args.duration <= 0.1 or args.jobs < 1:
         parser.error("--seeds and --jobs must be >= 1 and --duration > 0.1 s (the metrics skip the first 0.1 s)")

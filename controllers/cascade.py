@@ -404,7 +404,6 @@ class CascadePolicy(_EsoSmcOnCurrent):
         i += u
         return np.minimum(np.maximum(i, 0.0), self.current_max)
 
-
     def _rls(self, state: np.ndarray, phi: np.ndarray, y: np.ndarray, fresh: np.ndarray | None) -> None:
         """One recursive-least-squares step per row on y ≈ φ·θ, θ = (v̂, ŷ, d), with forgetting; the scales are kept
         within [RLS_SCALE_MIN, RLS_SCALE_MAX]."""

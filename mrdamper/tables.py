@@ -166,8 +166,7 @@ def _evaluate_rmse(data: dict[str, Any]) -> Rows:
     names = [f"{p} (limit: non-causal bound)" if p in bounds else p for p in policies]
     header = ["scenario (plant/reference/excitation/δ/variation)", *names, "F* infeasible"]
     rows = [
-        [sc, *(_cell(by[(sc, p)]) for p in policies), f"{by[(sc, policies[0])]['infeasible']:.1%}"]
-        for sc in scenarios
+        [sc, *(_cell(by[(sc, p)]) for p in policies), f"{by[(sc, policies[0])]['infeasible']:.1%}"] for sc in scenarios
     ]
     return header, rows
 
@@ -269,6 +268,27 @@ def _limits_compute(data: dict[str, Any]) -> Rows:
     rows = [[p, f"{v:.1f}", f"{v / us['cascade']:.2f}"] for p, v in us.items()]
     rows.append(["oracle, slowest solve of a 1.5 s episode", f"{data['oracle_max_solve_s']:.1f} s", "–"])
     return ["policy", "µs per sample", "÷ cascade"], rows
+
+
+@register_table("cascade-variation", "docs/results/cascade.json")
+def _cascade_variation(data: dict[str, Any]) -> Rows:
+    """Under temperature / degradation: RMSE (N) and the ratio to the same policy's nominal RMSE, for the cascade
+    and ``cascade-adaptive`` (target ≤ 1.5×)."""
+    header = ["scenario", "cascade (N)", "÷ its nominal", "cascade-adaptive (N)", "÷ its nominal"]
+    rows = []
+    for r in data["rows"]:
+        if "variation_ratio" not in r:
+            continue
+        rows.append(
+            [
+                r["scenario"],
+                _f(r["rmse"]["cascade"], 2),
+                f"{r['variation_ratio']:.2f}",
+                _f(r["rmse"]["cascade-adaptive"], 2),
+                f"{r['variation_ratio_adaptive']:.2f}",
+            ]
+        )
+    return header, rows
 
 
 @register_table("rl-control-rate", "docs/results/rl_design.json")

@@ -53,3 +53,13 @@ def test_sweep_on_journal_storage(bench, tmp_path):
     assert first["c_ts"] == pytest.approx(C_TS) and first["hold_force_per_A"] == pytest.approx(HOLD_FORCE_PER_A)
     with pytest.raises(SystemExit):
         bench.main(["--seeds", "0"])
+
+
+def test_variation_only(bench, tmp_path):
+    out = tmp_path / "variation.json"
+    argv = ["--variation", "--limit", "12", "--duration", "0.15", "--seeds", "1", "--jobs", "1", "--json", str(out)]
+    assert bench.main(argv) == 0
+    rows = json.loads(out.read_text())["rows"]
+    assert rows and all(set(r["rmse"]) == {"cascade", bench.ADAPTIVE} for r in rows)
+    varied = [r for r in rows if "variation_ratio" in r]
+    assert varied and all("variation_ratio_adaptive" in r for r in varied)

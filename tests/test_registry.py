@@ -50,7 +50,8 @@ def test_register_by_call_and_decorator(scratch):
 
 
 def test_registry_errors(scratch):
-    with pytest.raises(ValueError, match=r"unknown policy 'nope'; accepted: cascade, cascade-adaptive, cascade-paper, clipped-optimal"):
+    accepted = "accepted: cascade, cascade-adaptive, cascade-paper, clipped-optimal"
+    with pytest.raises(ValueError, match=rf"unknown policy 'nope'; {accepted}"):
         make_policy("nope", None)
     with pytest.raises(ValueError, match="'cascade' is already registered"):
         register_policy("cascade", lambda env: None, family="tests")
