@@ -17,9 +17,11 @@ Every ``block`` samples, over the next ``horizon`` samples (both ≤ the env's `
    actually applied, as the cascade does) gives G(s)'s state and the disturbance estimate δ̂, held over the
    horizon as the model's correction; the coil lag's state comes from the applied currents;
 3. the currents, one value per block (move blocking), minimise Σ_j (F*_{k+j} - F̂_{k+j})² + λ ‖q - q_prev‖²
-   subject to 0 ≤ q ≤ I_max: Gauss–Newton on the quadratic-in-c model (``iterations`` steps from the shifted
-   previous plan), each step a box-constrained least-squares problem of ``horizon / block`` variables solved by
-   an active-set method. The first block is applied, then the horizon recedes.
+   + μ Σ_b (q_b - q_{b-1})² (q_{-1} the current applied last; the move penalty keeps the plan from chattering
+   between the bounds where the model is wrong, e.g. on the rig) subject to 0 ≤ q ≤ I_max: Gauss–Newton on the
+   quadratic-in-c model (``iterations`` steps from the shifted previous plan), each step a box-constrained
+   least-squares problem of ``horizon / block`` variables solved by an active-set method. The first block is
+   applied, then the horizon recedes.
 
 On the linear block (``plant="linear"``, the action a force command) w is the command itself and the problem is a
 convex QP (one Gauss–Newton step is exact): Table I's references with preview.
