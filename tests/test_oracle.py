@@ -83,9 +83,14 @@ def test_linear_block_is_convex_same_optimum_from_any_start():
     venv = _venv(plant="linear", reference="triangle")
     venv.reset(seed=0)
     p = episode_problem(venv)
-    a = p.solve(start=np.full(p.n_steps, p.low), maxiter=3000)
-    b = p.solve(start=np.full(p.n_steps, p.high), maxiter=3000)
-    assert a.rmse == pytest.approx(b.rmse, abs=1e-3)
+    # with the env's ±5 kN box the 1 kN triangle is trackable: the optimum is 0 N, reached to the solver's accuracy
+    assert p.solve().rmse < 0.05
+    # a box of ±800 N binds: from either bound the solver reaches the same optimum
+    narrow = LimitProblem(p.reference, p.delta, p.weight, LinearBlockParams(), venv.ts, -800.0, 800.0)
+    a = narrow.solve(start=np.full(p.n_steps, -800.0), maxiter=3000)
+    b = narrow.solve(start=np.full(p.n_steps, 800.0), maxiter=3000)
+    assert a.rmse > 10.0
+    assert a.rmse == pytest.approx(b.rmse, rel=1e-3)
     # and it is the QP's solution: lsq_linear on a short window of the same problem, with a box narrow enough
     # (±1 kN against a 2.5 kN triangle) that both bounds are active
     T, lo, hi = 400, -1000.0, 1000.0
