@@ -68,7 +68,7 @@ def measure(scenario: Scenario, seeds: int, duration: float) -> dict[str, Any]:
                 "wall_s": wall,
             }
         if name == "mpc":
-            out["mpc"] = {"solve_us": policy.compute_per_sample_us, "solves": policy.solves, "block": policy.block}
+            out["mpc"] = {"solve_us": policy.mean_solve_us, "solves": policy.solves, "block": policy.block}
     venv.close()
     return out
 

@@ -236,12 +236,19 @@ class MpcPolicy(ObservationPolicy):
         )
 
     @property
-    def compute_per_sample_us(self) -> float:
-        """Mean solve time per solve (µs); × solves / samples for the amortised figure."""
+    def mean_solve_us(self) -> float:
+        """Mean wall time of one solve (µs); × solves / samples for the amortised figure."""
         return 1e6 * self.solve_seconds / max(self.solves, 1)
 
-    def _reset_rows(self, phys: np.ndarray, state: np.ndarray, rows: np.ndarray) -> None:  # done in _command
-        raise NotImplementedError
+    def _reset_rows(self, phys: np.ndarray, state: np.ndarray, rows: np.ndarray) -> None:
+        """Fresh rows: the old state may be anything (even NaN); the ESO on the measured force, the plan at its
+        start, the memory's ring along the whole preview."""
+        state[rows] = 0.0
+        self.observer.reset(state[:, :3], phys[:, OBS.FORCE], rows)
+        state[rows, self._plan] = 0.5 * (self.low + self.high) if self.forward is None else 0.0
+        if self.forward is not None:
+            for r in rows:
+                self._fill_ring(phys[r], state[r])
 
     def _command(self, phys: np.ndarray, state: np.ndarray, fresh: np.ndarray | None) -> np.ndarray:
         # Row by row in floats: the solve is per row anyway, and a NumPy call on a tiny array costs about a
@@ -251,11 +258,7 @@ class MpcPolicy(ObservationPolicy):
         for r in range(n):
             row, ob = state[r], phys[r]
             if fresh is not None and fresh[r]:
-                row[:] = 0.0  # the old state may be anything (even NaN)
-                self.observer.reset(state[:, :3], phys[:, OBS.FORCE], [r])
-                row[self._plan] = 0.5 * (self.low + self.high) if self.forward is None else 0.0
-                if self.forward is not None:
-                    self._fill_ring(ob, row)
+                self._reset_rows(phys, state, np.array([r]))
             else:
                 k = int(row[self._k])
                 prev = float(ob[OBS.PREV_ACTION])
