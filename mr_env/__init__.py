@@ -10,7 +10,12 @@ from __future__ import annotations
 
 import gymnasium as gym
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
+
+#: The version of the episodes' numbers. 2 (0.2.0): sums of sinusoids (the road, multisines) are evaluated by
+#: blocks on the time grid and the road is scaled from closed forms; same seeds, same episodes as version 1 to
+#: about 1e-13 relative, not bitwise (CHANGELOG.md). Results files record it (``mr_env.results.provenance``).
+SIGNALS_VERSION = 2
 
 ENV_ID = "MRDamperForceTracking-v0"
 
@@ -27,4 +32,4 @@ def register_envs() -> None:
 
 register_envs()
 
-__all__ = ["ENV_ID", "__version__", "register_envs"]
+__all__ = ["ENV_ID", "SIGNALS_VERSION", "__version__", "register_envs"]

@@ -14,6 +14,7 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.envs.registration import EnvSpec
 
+from mr_env import SIGNALS_VERSION
 from mr_env.episode import MEMORY, EpisodeSignals, check_episode_memory
 from mr_env.plants import Plant, PlantVariation, make_plant, make_variation
 from mr_env.plants.base import check_current_max
@@ -356,7 +357,7 @@ class MRDamperForceTrackingEnv(PlantActionMap, gym.Env):
     where every row shares the band and the reference); ``reset`` adds ``plant_scales``.
     """
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 30}
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 30, "signals_version": SIGNALS_VERSION}
     _spec: EnvSpec | None = None
 
     @property

@@ -48,6 +48,7 @@ from __future__ import annotations
 import copy
 import os
 import warnings
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -125,8 +126,8 @@ def warn_motion_range(plant: Any, v: np.ndarray) -> None:
 
 
 #: Raw samples a reset evaluates per row (its first window), and the most a later window evaluates: windows
-#: grow from the first to the largest (an episode of 15 000 samples takes 7).
-WINDOW_FIRST = 256
+#: grow from the first to the largest (an episode of 15 000 samples takes 10).
+WINDOW_FIRST = 64
 WINDOW_MAX = 4096
 #: Window starts are multiples of this (samples): the road's sum of sines is a BLAS product whose rounding
 #: depends on a sample's place in the kernel's blocks, which aligned starts keep the whole grid's.
@@ -329,21 +330,35 @@ class EpisodeSignals:
     @staticmethod
     def _evaluate_checked(component: Any, what: str, t: np.ndarray) -> tuple[np.ndarray, ...]:
         out = tuple(np.asarray(a, dtype=float) for a in component.evaluate(t))
+        EpisodeSignals._check(out, t.shape, what, repr(component))
+        return out
+
+    @staticmethod
+    def _check(out: Sequence[np.ndarray], shape: tuple[int, ...], what: str, source: str) -> None:
+        """``ValueError`` unless every output of a component is finite and shaped ``shape`` (and a motion is
+        within the stroke)."""
         for i, arr in enumerate(out):
-            if arr.shape != t.shape or not np.all(np.isfinite(arr)):
+            if arr.shape != shape or not np.all(np.isfinite(arr)):
                 raise ValueError(
-                    f"{what} signal (output {i}) must give finite values shaped like t {t.shape}; "
-                    f"got shape {arr.shape}{' with NaN/inf' if arr.shape == t.shape else ''}"
+                    f"{what} signal (output {i}) must give finite values shaped like t {shape}; "
+                    f"got shape {arr.shape}{' with NaN/inf' if arr.shape == shape else ''}"
                 )
         if what == "excitation":
-            check_motion(out[0], out[1], f"excitation {component!r}")
-        return out
+            check_motion(out[0], out[1], f"excitation {source}")
 
     def _window_of(self, comps: list[Any], rows: np.ndarray, what: str, start: int, stop: int) -> list[np.ndarray]:
         """The component outputs for ``rows`` on the samples [start, stop): (m, w) arrays, or (w,) for a shared
         deterministic one."""
         if comps[0] is comps[-1] and not getattr(comps[0], "random", True):  # one deterministic component for all
             return list(self._evaluate(comps[0], what, start, stop))
+        kind = type(comps[rows[0]])
+        batched = getattr(kind, "evaluate_rows", None)
+        if batched is not None and getattr(kind, "random", True) and all(type(comps[r]) is kind for r in rows):
+            # the rows' components of one class evaluated together (bitwise each row's own evaluate)
+            t = self.t[start:stop]
+            out = [np.asarray(a, dtype=float) for a in batched([comps[r] for r in rows], t)]
+            self._check(out, (rows.size, t.size), what, f"{kind.__name__} rows")
+            return out
         outs = [self._evaluate(comps[r], what, start, stop) for r in rows]
         return [np.stack([o[i] for o in outs]) for i in range(len(outs[0]))]
 

@@ -23,6 +23,7 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from mr_env import SIGNALS_VERSION
 from mr_env.env import OBS, OBS_BOUND, EnvConfig, PlantActionMap
 
 INFO_KEYS = ("reference", "force", "error", "action_physical", "infeasible_fraction")
@@ -37,7 +38,7 @@ class MRDamperForceTrackingVectorEnv(PlantActionMap, VectorEnv):
         **kwargs: the single env's arguments (plant, reference, disturbance, excitation, ts, ...).
     """
 
-    metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
+    metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": [], "signals_version": SIGNALS_VERSION}
 
     def __init__(self, num_envs: int = 1, render_mode: str | None = None, **kwargs: Any) -> None:
         if int(num_envs) != num_envs or num_envs < 1:

@@ -16,7 +16,8 @@ def test_write_json_makes_folders_prints_and_writes_what_json_cannot_hold_as_tex
     data = json.loads(path.read_text())
     prov = data.pop("provenance")
     assert data == {"x": 1.5, "path": str(tmp_path), "n": 3, "a": [0.0, 1.0]}
-    assert set(prov) == {"command", "date", "machine"} and re.fullmatch(
+    assert prov["version"].endswith("signals version 2")
+    assert set(prov) == {"command", "date", "machine", "version"} and re.fullmatch(
         r"\d{4}-\d\d-\d\dT\d\d:\d\d:\d\dZ", prov["date"]
     )
     assert "cores" in prov["machine"] and prov["command"]

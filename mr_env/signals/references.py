@@ -16,10 +16,14 @@ Any object with ``reset(rng)`` and ``evaluate(t) -> (y, dy, ddy)`` can be passed
 
 from __future__ import annotations
 
+import math
+import operator
 from collections.abc import Callable, Sequence
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
+
+from mr_env.signals.sinusoids import sinusoid_sums
 
 Triple = tuple[np.ndarray, np.ndarray, np.ndarray]
 
@@ -235,10 +239,26 @@ class Multisine(Signal):
         self.amplitudes, self.frequencies, self.phases = a, f, p
 
     def _shape(self, tau: np.ndarray) -> Triple:
-        w = 2.0 * np.pi * self.frequencies
-        arg = np.multiply.outer(tau, w) + self.phases
-        s, c = np.sin(arg), np.cos(arg)
-        return s @ self.amplitudes, c @ (self.amplitudes * w), -(s @ (self.amplitudes * w * w))
+        y = sinusoid_sums(
+            self.amplitudes[None], 2.0 * np.pi * self.frequencies[None], self.phases[None], tau.ravel(), 3
+        )
+        return tuple(q[0].reshape(tau.shape) for q in y)
+
+    @staticmethod
+    def evaluate_rows(signals: Sequence[Multisine], t: np.ndarray) -> Triple:
+        """``(y, y', y'')`` (m, w) of the multisines ``signals`` (m, of one component count) at the times ``t`` (w,):
+        row j is bitwise ``signals[j].evaluate(t)`` (the env evaluates its rows' windows this way)."""
+        t = np.asarray(t, dtype=float)
+        if len({s.amplitudes.size for s in signals}) > 1 or len({s.start_time for s in signals}) > 1:
+            return tuple(np.stack(q) for q in zip(*(s.evaluate(t) for s in signals), strict=True))
+        tau = t - signals[0].start_time
+        active = tau >= 0.0
+        y, dy, ddy = sinusoid_sums(
+            np.stack([s.amplitudes for s in signals]), 2.0 * np.pi * np.stack([s.frequencies for s in signals]),
+            np.stack([s.phases for s in signals]), np.where(active, tau, 0.0), 3,
+        )  # fmt: skip
+        offset = np.array([s.offset for s in signals])[:, None]
+        return np.where(active, offset + y, offset), np.where(active, dy, 0.0), np.where(active, ddy, 0.0)
 
 
 class RandomMultisine(Multisine):
@@ -308,14 +328,39 @@ class RandomSteps(Signal):
 
     random = True
 
+    #: The most doubles :meth:`reset` draws in bulk (else it draws them one by one).
+    _BULK = 4096
+
     def reset(self, rng: np.random.Generator) -> None:
-        starts, y0, slopes, durations = [0.0], [float(rng.uniform(*self.level_range))], [0.0], [0.0]
-        t = float(rng.uniform(*self.hold_range))
+        # An episode's breakpoints take a data-dependent count of draws, which one by one cost a Python call each.
+        # With PCG64 (a double is one 64-bit step of the generator) the bound on the count is drawn in bulk and
+        # the generator is then set to where the draws one by one leave it: the same breakpoints and the same
+        # generator state, bitwise (tested).
+        bound = 2 + 4 * (math.ceil(self.horizon / self.hold_range[0]) + 1)  # each pass holds >= hold_range[0]
+        bits = rng.bit_generator
+        if type(bits) is not np.random.PCG64 or bound > self._BULK:
+            self._draw(rng.random)
+            return
+        saved = bits.state
+        doubles = iter(rng.random(bound).tolist())
+        self._draw(doubles.__next__)
+        bits.state = saved
+        bits.advance(bound - operator.length_hint(doubles))
+
+    def _draw(self, next_double: Callable[[], float]) -> None:
+        """The breakpoints from the doubles ``next_double()`` gives in order, as ``Generator.uniform`` and
+        ``Generator.random`` draw them (``uniform(a, b)`` is ``a + (b - a) · random()``)."""
+
+        def uniform(bounds: tuple[float, float]) -> float:
+            return bounds[0] + (bounds[1] - bounds[0]) * next_double()
+
+        starts, y0, slopes, durations = [0.0], [uniform(self.level_range)], [0.0], [0.0]
+        t = uniform(self.hold_range)
         while t < self.horizon:
-            target = float(rng.uniform(*self.level_range))
+            target = uniform(self.level_range)
             prev_end = y0[-1] + slopes[-1] * durations[-1]
-            if rng.random() < self.ramp_probability:
-                d = float(rng.uniform(*self.ramp_range))
+            if next_double() < self.ramp_probability:
+                d = uniform(self.ramp_range)
                 starts.append(t)
                 y0.append(prev_end)
                 slopes.append((target - prev_end) / d)
@@ -326,7 +371,7 @@ class RandomSteps(Signal):
                 y0.append(target)
                 slopes.append(0.0)
                 durations.append(0.0)
-            t += float(rng.uniform(*self.hold_range))
+            t += uniform(self.hold_range)
         self._starts = np.array(starts)
         self._y0 = np.array(y0)
         self._slopes = np.array(slopes)

@@ -1,0 +1,163 @@
+"""Sums of sinusoids on a uniform grid (mr_env.signals.sinusoids): the direct numbers to rounding, bitwise the
+same at any window of a grid and any count of signals, and the road's scale from closed forms."""
+
+import importlib
+import math
+
+import numpy as np
+import pytest
+
+from mr_env.signals.excitation import RoadExcitation
+from mr_env.signals.references import Multisine, RandomMultisine, RandomSteps
+from mr_env.signals.sinusoids import BLOCK, grid_step, rotation_table, sinusoid_sums
+
+T = np.arange(15001) * 1e-4  # the env's default grid
+
+
+def components(m, k, seed=0):
+    rng = np.random.default_rng(seed)
+    return rng.uniform(1e-3, 1e-2, (m, k)), 2 * np.pi * rng.uniform(0.5, 8.0, (m, k)), rng.uniform(0, 2 * np.pi, (m, k))
+
+
+def direct(a, w, p, t):
+    th = t[None, :, None] * w[:, None, :] + p[:, None, :]
+    s, c = np.sin(th), np.cos(th)
+    return np.stack([(s * a[:, None]).sum(-1), (c * (a * w)[:, None]).sum(-1), -(s * (a * w * w)[:, None]).sum(-1)])
+
+
+@pytest.mark.parametrize("k", [1, 3, 24])
+def test_block_sums_are_the_direct_ones_to_rounding(k):
+    a, w, p = components(3, k)
+    out, ref = sinusoid_sums(a, w, p, T, 3), direct(a, w, p, T)
+    for d in range(3):
+        scale = np.abs(ref[d]).max()
+        assert np.abs(out[d] - ref[d]).max() <= 1e-13 * scale
+    assert np.array_equal(sinusoid_sums(a, w, p, T, 1), out[:1])
+
+
+@pytest.mark.parametrize("window", [(0, 64), (0, 256), (64, 128), (256, 512), (1024, 15001), (12288, 15001), (0, 10)])
+def test_windows_on_block_boundaries_are_the_whole_grids_numbers(window):
+    a, w, p = components(4, 24)
+    whole = sinusoid_sums(a, w, p, T, 3)
+    lo, hi = window
+    np.testing.assert_array_equal(sinusoid_sums(a, w, p, T[lo:hi], 3), whole[:, :, lo:hi])
+
+
+def test_a_signals_numbers_do_not_depend_on_the_others():
+    a, w, p = components(300, 24)  # more than one chunk of rows
+    together = sinusoid_sums(a, w, p, T[:4096], 2)
+    for i in (0, 1, 127, 128, 299):
+        np.testing.assert_array_equal(
+            sinusoid_sums(a[i : i + 1], w[i : i + 1], p[i : i + 1], T[:4096], 2), together[:, i : i + 1]
+        )
+
+
+def test_grid_step_snaps_and_refuses_irregular_grids():
+    assert grid_step(T[12288:12544]) == 1e-4 == grid_step(T[:2])
+    assert grid_step(np.linspace(0.0, 100.0, 65553)) == pytest.approx(100.0 / 65552, rel=1e-15)
+    assert grid_step(np.array([0.0, 1.0, 3.0])) is None
+    assert grid_step(np.array([0.5])) is None and grid_step(np.zeros((2, 2))) is None
+    assert grid_step(np.array([1.0, 0.0])) is None
+
+
+def test_irregular_times_take_the_direct_path():
+    a, w, p = components(2, 5)
+    t = np.sort(np.random.default_rng(1).uniform(0, 1.5, 300))
+    np.testing.assert_allclose(sinusoid_sums(a, w, p, t, 3), direct(a, w, p, t), rtol=1e-12, atol=1e-15)
+
+
+def test_rotation_table_is_cos_and_sin():
+    _, w, _ = components(2, 6)
+    table = rotation_table(w, 1e-4)
+    angle = w[:, :, None] * (np.arange(BLOCK) * 1e-4)
+    assert table.shape == (2, 12, BLOCK)
+    np.testing.assert_allclose(table[:, :6], np.cos(angle), atol=1e-15)
+    np.testing.assert_allclose(table[:, 6:], np.sin(angle), atol=1e-15)
+
+
+def test_bad_arguments():
+    a, w, p = components(2, 3)
+    with pytest.raises(ValueError, match="orders must be 1, 2 or 3"):
+        sinusoid_sums(a, w, p, T, 4)
+    with pytest.raises(ValueError, match=r"one shape \(m, K\)"):
+        sinusoid_sums(a, w[:, :2], p, T)
+
+
+def test_multisine_rows_are_each_signals_own_numbers():
+    sigs = [RandomMultisine() for _ in range(5)]
+    rng = np.random.default_rng(2)
+    for s in sigs:
+        s.reset(rng)
+    rows = Multisine.evaluate_rows(sigs, T[:1000])
+    for j, s in enumerate(sigs):
+        for d in range(3):
+            np.testing.assert_array_equal(rows[d][j], s.evaluate(T[:1000])[d])
+    late = Multisine(start_time=0.05)
+    np.testing.assert_array_equal(
+        np.stack(Multisine.evaluate_rows([late, late], T[:1000])[0]), np.stack([late.evaluate(T[:1000])[0]] * 2)
+    )
+
+
+# --- the road's scale without evaluating its horizon ---------------------------------------------------------
+@pytest.mark.parametrize("seed", range(6))
+def test_road_peak_is_the_continuous_maximum(seed):
+    road = RoadExcitation(rms_velocity=0.3, peak_displacement=0.02)
+    road.reset(seed)
+    x, _ = road.evaluate(np.linspace(0.0, road.horizon, 200_001))  # 50 µs: within 1e-7 relative of the maximum
+    assert np.max(np.abs(x)) <= road.peak <= 0.02
+    assert road.peak <= np.max(np.abs(x)) * (1 + 1e-7)
+
+
+def test_road_rows_are_each_realisations_own_and_scaled_alike():
+    rng = np.random.default_rng(4)
+    roads = [RoadExcitation() for _ in range(6)]
+    for r in roads:
+        r.reset(rng)
+    alone = []
+    for r in roads:  # each scaled on its own, then together
+        copy = RoadExcitation()
+        copy.frequencies, copy.phases, copy._omega, copy._shape = r.frequencies, r.phases, r._omega, r._shape
+        copy._amplitudes = None
+        alone.append(copy.evaluate(T[:500]))
+    x, v = RoadExcitation.evaluate_rows(roads, T[:500])
+    for j in range(6):
+        np.testing.assert_array_equal(x[j], alone[j][0])
+        np.testing.assert_array_equal(v[j], alone[j][1])
+
+
+def test_road_scale_matches_the_horizon_evaluation_of_version_1():
+    """The scale from closed forms equals the one the road had from its evaluated 1 ms horizon (the
+    package's signals version 1) to rounding: same realisations, same peaks."""
+    for seed in range(20):
+        road = RoadExcitation(rms_velocity=0.3 if seed % 2 else 0.1, peak_displacement=0.02 if seed % 2 else 0.03)
+        road.reset(seed)
+        grid = road.horizon_grid()
+        x, v = road.evaluate(grid)
+        assert math.sqrt(float(np.mean(v * v))) == pytest.approx(road.realised_rms_velocity, rel=1e-13)
+        assert np.max(np.abs(x)) <= road.peak * (1 + 1e-13)
+
+
+# --- random steps: bulk draws, the one-by-one numbers ---------------------------------------------------------
+@pytest.mark.parametrize("kwargs", [{}, {"ramp_probability": 0.0}, {"ramp_probability": 1.0, "horizon": 0.01}])
+def test_random_steps_bulk_draws_are_the_one_by_one_draws(kwargs):
+    for seed in range(40):
+        bulk, single = np.random.default_rng(seed), np.random.default_rng(seed)
+        a, b = RandomSteps(**kwargs), RandomSteps(**kwargs)
+        a.reset(bulk)
+        b._draw(single.random)  # the draws one by one
+        for key in ("_starts", "_y0", "_slopes", "_durations"):
+            np.testing.assert_array_equal(getattr(a, key), getattr(b, key))
+        assert bulk.bit_generator.state == single.bit_generator.state
+        assert bulk.standard_normal() == single.standard_normal()
+
+
+def test_random_steps_other_generators_draw_one_by_one():
+    a, b = RandomSteps(), RandomSteps()
+    a.reset(np.random.Generator(np.random.MT19937(3)))
+    b._draw(np.random.Generator(np.random.MT19937(3)).random)
+    np.testing.assert_array_equal(a._starts, b._starts)
+
+
+def test_signals_version_is_recorded():
+    mr_env = importlib.import_module("mr_env")
+    assert mr_env.SIGNALS_VERSION == 2
