@@ -220,6 +220,10 @@ class AgentPolicy:
             else:
                 infer = lambda o: self.model.predict(o, deterministic=deterministic)[0]  # noqa: E731
             b = self.row_block or n
+            if infer is self.fast and b < n and n % b == 0:
+                # the blocks as one stacked product: each block is its own matrix product (the numbers of a
+                # separate call), without a Python call per block
+                return np.asarray(infer(obs.reshape(n // b, b, obs.shape[-1])), dtype=np.float32).reshape(n, 1)
             blocks = [np.asarray(infer(obs[i : i + b]), dtype=np.float32).reshape(-1, 1) for i in range(0, n, b)]
             return blocks[0] if len(blocks) == 1 else np.concatenate(blocks)
         a, state = self.model.predict(obs, state=self._lstm, episode_start=start, deterministic=deterministic)

@@ -350,10 +350,15 @@ class OraclePolicy:
         self.env = env
         self.settle = float(settle)
         self.maxiter = int(maxiter)
-        #: (env, row) of each of the policy's rows: a single or vector env's own, or those of the envs of a
-        #: :class:`mr_env.rollout.VectorEnvBatch` side by side
-        envs = getattr(env, "envs", None) or [_base(env)]
-        self._rows = [(e, r) for e in envs for r in range(int(getattr(e, "num_envs", 1)))]
+        #: (env, row) of each of the policy's rows: a single or vector env's own, those of the envs of a
+        #: :class:`mr_env.rollout.VectorEnvBatch` side by side, or the rows a :class:`mr_env.rollout.BatchRows` names
+        given = getattr(env, "env_rows", None)
+        if given is not None:
+            self._rows = list(given)
+            envs = list({id(e): e for e, _ in self._rows}.values())
+        else:
+            envs = getattr(env, "envs", None) or [_base(env)]
+            self._rows = [(e, r) for e in envs for r in range(int(getattr(e, "num_envs", 1)))]
         self._T = int(_base(env).n_steps)
         # a plant without its own memory (the rig) gets the identified model's optimal currents (not a bound)
         self._model = {}

@@ -279,6 +279,8 @@ class EpisodeSignals:
         #: per row: samples [0, valid) final, [0, raw) evaluated, and the raw reference's samples outside the
         #: band among the final ones
         self.valid = np.zeros(n, dtype=int)
+        #: per row: the row whose episode it is (itself, or the source of a replica: :meth:`draw`)
+        self.source = np.arange(n)
         self._raw = np.zeros(n, dtype=int)
         self._outside = np.zeros(n, dtype=int)
         #: the fraction of the final samples where the raw reference lay outside the band (the episode's
@@ -363,10 +365,64 @@ class EpisodeSignals:
         return [np.stack([o[i] for o in outs]) for i in range(len(outs[0]))]
 
     # ---- episodes -------------------------------------------------------------------------------------
-    def draw(self, rows: np.ndarray, rngs: list[np.random.Generator]) -> None:
+    def draw(self, rows: np.ndarray, rngs: list[np.random.Generator], sources: Any = None) -> None:
         """Draw new episodes for ``rows`` (int indices), row ``r`` from ``rngs[r]``, and evaluate their first
-        window."""
+        window.
+
+        ``sources`` (n,) ints, optional: row r's episode is row ``sources[r]``'s (a replica: several
+        controllers on one episode, e.g. ``mrdamper evaluate``). A source is its own source and is drawn in the
+        same call; a replica draws nothing (its generator is not used) and its series are copies of its
+        source's, window by window."""
         rows = np.asarray(rows, dtype=int)
+        self._set_sources(rows, sources)
+        own = rows[self.source[rows] == rows]
+        self._draw_own(own, rngs)
+        replicas = rows[self.source[rows] != rows]
+        if replicas.size:
+            src = self.source[replicas]
+            self.scales[replicas] = self.scales[src]
+            self.param_factors[replicas] = self.param_factors[src]
+            self._copy_to_replicas(replicas, 0, self.t.size)
+
+    def _set_sources(self, rows: np.ndarray, sources: Any) -> None:
+        """Check and record the rows' sources (their own row where ``sources`` is None)."""
+        # a row outside ``rows`` whose episode is one of theirs would lose it
+        keep = np.setdiff1d(np.arange(self.n), rows)
+        orphans = keep[np.isin(self.source[keep], rows)]
+        if orphans.size:
+            raise ValueError(
+                f"rows {orphans.tolist()} share the episodes of rows being reset ({self.source[orphans].tolist()}); "
+                "reset them together"
+            )
+        if sources is None:
+            self.source[rows] = rows
+            return
+        src = np.asarray(sources)
+        if src.shape != (self.n,) or not np.issubdtype(src.dtype, np.integer) or src.min() < 0 or src.max() >= self.n:
+            raise ValueError(f"episode sources must be {self.n} row indices in [0, {self.n}), got {sources!r}")
+        src = src.astype(int)
+        bad = rows[~np.isin(src[rows], rows) | (src[src[rows]] != src[rows])]
+        if bad.size:
+            raise ValueError(
+                f"episode sources: rows {bad.tolist()} name a source that is not reset with them or is itself a "
+                "replica (a source must be its own source)"
+            )
+        self.source[rows] = src[rows]
+
+    def _copy_to_replicas(self, replicas: np.ndarray, start: int, stop: int) -> None:
+        """The samples [start, stop) of every per-row series, and the rows' progress, from the replicas' sources."""
+        src = self.source[replicas]
+        for name in (*self.per_row, "noise", "hidden_current"):
+            base = self._base.get(name)
+            if base is not None and base.shape[1] == self.n:
+                base[start:stop, replicas] = base[start:stop, src]
+        for a in (self.valid, self._raw, self._outside, self.infeasible_so_far):
+            a[replicas] = a[src]
+
+    def _draw_own(self, rows: np.ndarray, rngs: list[np.random.Generator]) -> None:
+        """:meth:`draw` for the rows that are their own sources."""
+        if not rows.size:
+            return
         sel = self._selector(rows)
         refs, dists, excs = self.components
         noise = np.zeros((rows.size, self.t.size)) if self.force_noise_std else None
@@ -418,11 +474,21 @@ class EpisodeSignals:
 
     def _fill(self, need: np.ndarray, end: Any) -> None:
         """Evaluate windows (the one from raw sample s ends at ``end(s)``) until row r is valid on [0, need[r])."""
+        source = self.source
+        replicas = np.flatnonzero(source != np.arange(self.n))
+        if replicas.size:  # replicas are copies: their sources evaluate what they need
+            need = np.array(need)
+            np.maximum.at(need, source[replicas], need[replicas])
+            need[replicas] = 0
         todo = self.valid < need
         while todo.any():
             for start in np.unique(self._raw[todo]):
                 rows = np.flatnonzero(todo & (self._raw == start))
                 self._generate(rows, self._selector(rows), int(start), end(int(start)))
+                if replicas.size:
+                    copies = replicas[np.isin(source[replicas], rows)]
+                    if copies.size:
+                        self._copy_to_replicas(copies, max(int(start) - 2 * LOOKAHEAD, 0), end(int(start)))
             todo = self.valid < need
 
     def _generate(self, rows: np.ndarray, sel: Any, ra: int, r: int) -> None:

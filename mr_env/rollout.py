@@ -89,6 +89,14 @@ def _column(out: np.ndarray, series: list[np.ndarray], k: int) -> None:
 _TRACES = ("reference", "reference_raw", "force", "current", "velocity", "rewards")
 
 
+def episode_rows(ep: Episode, rows: np.ndarray, policy_us: float | None = None) -> Episode:
+    """The rows ``rows`` (indices) of the batch ``ep`` as an episode of their own (copies of its traces), with
+    ``policy_us`` as its compute time per step and row (default the batch's)."""
+    traces = {f: getattr(ep, f)[:, rows] for f in _TRACES}
+    us = ep.policy_us if policy_us is None else float(policy_us)
+    return Episode(t=ep.t, policy_us=us, infeasible=ep.infeasible[rows], **traces)
+
+
 def split_episode(ep: Episode, sizes: list[int]) -> list[Episode]:
     """The batch ``ep`` as the episodes of consecutive row blocks of ``sizes`` rows (views of its traces)."""
     out, i = [], 0
@@ -112,22 +120,33 @@ class VectorEnvBatch:
         envs: the native vector envs (``MRDamperForceTrackingVectorEnv``).
         blocks: per env, the number of equally seeded blocks its rows form (default 1 each; e.g. the
             scenarios of a :class:`mr_env.signals.RowExcitations` env).
+        copies: per env, the number of equal copies its rows form (default 1 each): the rows of copy c > 0 run
+            the episodes of copy 0's rows (``reset(options={"episode_of": ...})``), e.g. one copy per
+            controller (:class:`RowPolicies`); each copy is a whole number of ``blocks``.
     """
 
     #: what every env of a batch must share
     INTERFACE = ("ts", "obs_scales", "action_low", "action_high", "current_max", "linear_params", "n_steps")
 
-    def __init__(self, envs: list[Any], blocks: list[int] | None = None) -> None:
+    def __init__(self, envs: list[Any], blocks: list[int] | None = None, copies: list[int] | None = None) -> None:
         if not envs:
             raise ValueError("VectorEnvBatch needs at least one vector env")
         self.envs = list(envs)
         self.blocks = [1] * len(self.envs) if blocks is None else [int(b) for b in blocks]
+        self.copies = [1] * len(self.envs) if copies is None else [int(c) for c in copies]
         if len(self.blocks) != len(self.envs) or any(
             b < 1 or e.num_envs % b for e, b in zip(self.envs, self.blocks, strict=False)
         ):
             raise ValueError(
                 f"blocks must give, per env, a positive number of equal row blocks that divides its rows; got "
                 f"{blocks!r} for envs of {[e.num_envs for e in self.envs]} rows"
+            )
+        if len(self.copies) != len(self.envs) or any(
+            c < 1 or b % c for b, c in zip(self.blocks, self.copies, strict=False)
+        ):
+            raise ValueError(
+                f"copies must give, per env, a positive number of copies that divides its blocks ({self.blocks}); "
+                f"got {copies!r}"
             )
         first = self.envs[0]
         for e in self.envs[1:]:
@@ -157,11 +176,32 @@ class VectorEnvBatch:
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         results = []
-        for e, b in zip(self.envs, self.blocks, strict=True):
+        for e, b, c in zip(self.envs, self.blocks, self.copies, strict=True):
             block = e.num_envs // b
             seeds = seed if b == 1 or seed is None else [int(seed) + i for i in range(block)] * b
-            results.append(e.reset(seed=seeds, options=options))
+            opts = dict(options or {})
+            if c > 1:  # copy c's row j runs copy 0's row j's episode
+                opts["episode_of"] = np.arange(e.num_envs) % (e.num_envs // c)
+            results.append(e.reset(seed=seeds, options=opts or None))
         return self._joined(results, 1)
+
+    def rows_of_copy(self, c: int) -> np.ndarray:
+        """The batch's rows (indices) of copy ``c`` of every env, env by env."""
+        out, start = [], 0
+        for n, copies in zip(self.sizes, self.copies, strict=True):
+            per = n // copies
+            out.append(start + c * per + np.arange(per))
+            start += n
+        return np.concatenate(out)
+
+    def env_rows(self, rows: np.ndarray) -> list[tuple[Any, int]]:
+        """(env, row within it) of the batch's rows ``rows``."""
+        bounds = np.cumsum([0, *self.sizes])
+        out = []
+        for r in np.asarray(rows, dtype=int):
+            j = int(np.searchsorted(bounds, r, side="right") - 1)
+            out.append((self.envs[j], int(r - bounds[j])))
+        return out
 
     def step(self, actions: np.ndarray):
         actions = np.asarray(actions)
@@ -200,3 +240,59 @@ def episode_metrics(ep: Episode, settle: float, current_max: float | None) -> li
             }
         )
     return rows
+
+
+class BatchRows:
+    """Some rows of a :class:`VectorEnvBatch` as the env a policy is built for and runs on: ``num_envs`` and the
+    spaces are the rows', ``env_rows`` names each row's (env, row), everything else is the batch's (its
+    interface). A policy built on it sees only its rows' observations (:class:`RowPolicies`)."""
+
+    def __init__(self, batch: VectorEnvBatch, rows: np.ndarray) -> None:
+        self.batch = batch
+        self.rows = np.asarray(rows, dtype=int)
+        self.num_envs = int(self.rows.size)
+        self.env_rows = batch.env_rows(self.rows)
+        self.observation_space = batch_space(batch.single_observation_space, self.num_envs)
+        self.action_space = batch_space(batch.single_action_space, self.num_envs)
+
+    def __getattr__(self, name: str) -> Any:
+        if name.startswith("__") or name in ("batch", "rows"):
+            raise AttributeError(name)
+        return getattr(self.batch, name)
+
+    @property
+    def unwrapped(self) -> BatchRows:
+        return self
+
+
+class RowPolicies:
+    """Several policies on disjoint rows of one batch, as one policy with SB3's ``predict``: each gets its rows'
+    observations, episode starts and its own state, and times its own calls (:attr:`spent`, s).
+
+    Args:
+        policies: (policy, rows) pairs; the rows (indices into the batch) of all of them cover it exactly once.
+    """
+
+    def __init__(self, policies: list[tuple[Any, np.ndarray]]) -> None:
+        self.policies = [(p, np.asarray(rows, dtype=int)) for p, rows in policies]
+        covered = np.sort(np.concatenate([rows for _, rows in self.policies]))
+        if not np.array_equal(covered, np.arange(covered.size)):
+            raise ValueError("RowPolicies: the policies' rows must cover the batch's rows exactly once")
+        self.n = int(covered.size)
+        self.spent = [0.0] * len(self.policies)
+
+    def predict(
+        self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None, deterministic=True
+    ) -> tuple[np.ndarray, list[Any]]:
+        obs = np.asarray(observation)
+        start = np.ones(self.n, dtype=bool) if episode_start is None else np.asarray(episode_start, bool)
+        states = state if state is not None else [None] * len(self.policies)
+        action = np.empty((self.n, 1), dtype=np.float32)
+        out = []
+        for j, (policy, rows) in enumerate(self.policies):
+            tic = time.perf_counter()
+            a, s = policy.predict(obs[rows], state=states[j], episode_start=start[rows], deterministic=deterministic)
+            self.spent[j] += time.perf_counter() - tic
+            action[rows] = np.asarray(a, dtype=np.float32).reshape(rows.size, 1)
+            out.append(s)
+        return action, out

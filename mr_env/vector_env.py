@@ -8,6 +8,9 @@ and runs the same code on a batch (:mod:`mr_env.episode`, the plants), so row ``
 Autoreset follows Gymnasium 1.x's default, ``AutoresetMode.NEXT_STEP``: the step after a row's episode
 ends resets that row and returns its first observation with reward 0 and ``terminated = truncated =
 False`` (its action is ignored). ``reset(options={"reset_mask": mask})`` resets only the rows in ``mask``.
+``reset(options={"episode_of": sources})`` makes row r's episode a copy of row ``sources[r]``'s (a source is
+its own source and is reset in the same call; a replica's seed is not used): several controllers on the same
+episodes at the cost of one (:meth:`mr_env.episode.EpisodeSignals.draw`).
 
 ``infos`` holds arrays of the physical values at t_{k+1} (``reference``, ``force``, ``error``,
 ``action_physical``, ``infeasible_fraction``), each with its ``_key`` mask, as Gymnasium's vector envs do.
@@ -77,6 +80,7 @@ class MRDamperForceTrackingVectorEnv(PlantActionMap, VectorEnv):
         n = self.num_envs
         options = dict(options or {})
         mask = options.pop("reset_mask", None)
+        sources = options.pop("episode_of", None)
         if mask is None:
             rows = self._rows
         else:
@@ -97,12 +101,12 @@ class MRDamperForceTrackingVectorEnv(PlantActionMap, VectorEnv):
         for r in rows:
             if seeds[r] is not None:  # seed None: the row's generator continues, as gym.Env.reset does
                 self._rngs[r] = seeding.np_random(seeds[r])[0]
-        self._reset_rows(rows)
+        self._reset_rows(rows, sources)
         return self._observation(), self._infos()
 
-    def _reset_rows(self, rows: np.ndarray) -> None:
+    def _reset_rows(self, rows: np.ndarray, sources: Any = None) -> None:
         ep = self.episode
-        ep.draw(rows, self._rngs)
+        ep.draw(rows, self._rngs, sources)
         self.plant.reset(rows, None if ep.plant_scales is None else ep.plant_scales[rows])
         self._force[rows] = self.plant.force[rows]
         self._k[rows] = 0

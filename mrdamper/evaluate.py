@@ -40,7 +40,17 @@ from controllers.registry import make_policy, policy_entry, policy_names
 from controllers.table1 import _grid
 from mr_env.plants import VARIATIONS, plant_names
 from mr_env.results import provenance
-from mr_env.rollout import METRICS, Episode, VectorEnvBatch, episode_metrics, run_policy, split_episode
+from mr_env.rollout import (
+    METRICS,
+    BatchRows,
+    Episode,
+    RowPolicies,
+    VectorEnvBatch,
+    episode_metrics,
+    episode_rows,
+    run_policy,
+    split_episode,
+)
 from mr_env.signals import RowExcitations
 from mr_env.signals.disturbances import DISTURBANCES
 from mr_env.signals.references import REFERENCES
@@ -169,15 +179,20 @@ def evaluate(
     """Run every policy on every scenario; returns result rows (mean over seeds, with the spread), scenario by
     scenario, and the traces of the scenarios/policies ``keep`` selects (default all).
 
-    The scenarios that share the controller interface (all of the built-in ones) run as the rows of one batch
-    (:class:`mr_env.rollout.VectorEnvBatch`: each scenario's own vector env of ``seeds`` rows, seeded 0 … S-1),
-    so a policy is built once for them and its batched ``predict`` serves every row at each step; each row's
-    episode is the one its scenario gives alone."""
+    Every policy runs in one batch: the scenarios that share the controller interface (all of the built-in ones)
+    are the rows of a :class:`mr_env.rollout.VectorEnvBatch` (each scenario a block of ``seeds`` rows, seeded
+    0 … S-1; scenarios that differ only in their excitation share an env), with one copy of those rows per
+    policy. The copies run the same episodes, evaluated once (``reset(options={"episode_of": ...})``), and each
+    policy is built on and sees only its own copy (:class:`mr_env.rollout.BatchRows`,
+    :class:`mr_env.rollout.RowPolicies`): its rows, in its rows' order, are what it was given alone, so every
+    row's numbers are the ones its scenario and policy give alone. Policies that need other env arguments (a
+    preview) run in batches of their own."""
     names = list(policies) + list(agents)
     venvs: list[Any] = []
 
-    def make_batches(extra: dict[str, Any]) -> list[tuple[list[int], VectorEnvBatch]]:
-        """The scenarios' envs (with the env arguments ``extra`` a policy needs, e.g. a preview) in batches."""
+    def make_batches(extra: dict[str, Any], copies: int) -> list[tuple[list[int], VectorEnvBatch]]:
+        """The scenarios' envs (with the env arguments ``extra`` a policy needs, e.g. a preview) in batches, each
+        env's rows repeated ``copies`` times."""
         # scenarios that differ only in their excitation share one env (RowExcitations: one block of seeds each)
         cells: dict[tuple, list[int]] = {}
         for i, sc in enumerate(scenarios):
@@ -186,10 +201,10 @@ def evaluate(
         for members in cells.values():
             kwargs = scenarios[members[0]].env_kwargs(duration)
             kwargs.pop("excitation_kwargs")
-            rows = [EXCITATIONS[scenarios[i].excitation] for i in members for _ in range(seeds)]
+            rows = [EXCITATIONS[scenarios[i].excitation] for i in members for _ in range(seeds)] * copies
             kwargs["excitation"] = RowExcitations(rows)
-            made.append(gym.make_vec(ENV_ID, num_envs=seeds * len(members), **kwargs, **extra))
-            blocks.append(len(members))
+            made.append(gym.make_vec(ENV_ID, num_envs=len(rows), **kwargs, **extra))
+            blocks.append(len(members) * copies)
             members_of.append(members)
         venvs.extend(made)
         # envs that share the controller interface (all of the built-in ones) are stepped as one batch
@@ -199,7 +214,7 @@ def evaluate(
         return [
             (
                 [i for j in envs for i in members_of[j]],
-                VectorEnvBatch([made[j] for j in envs], [blocks[j] for j in envs]),
+                VectorEnvBatch([made[j] for j in envs], [blocks[j] for j in envs], [copies] * len(envs)),
             )
             for envs in groups.values()
         ]
@@ -208,39 +223,45 @@ def evaluate(
         entry = None if name in agents else policy_entry(name)
         return dict(entry.env_kwargs or {}) if entry is not None else {}
 
-    by_extra: dict[str, list[tuple[list[int], VectorEnvBatch]]] = {}
+    by_extra: dict[str, list[str]] = {}
     for name in names:
-        key = repr(sorted(extra_of(name).items()))
-        if key not in by_extra:
-            by_extra[key] = make_batches(extra_of(name))
-    steps = sum(b.n_steps for name in names for _, b in by_extra[repr(sorted(extra_of(name).items()))])
+        by_extra.setdefault(repr(sorted(extra_of(name).items())), []).append(name)
+    runs = [(group, make_batches(extra_of(group[0]), len(group))) for group in by_extra.values()]
+    steps = sum(batch.n_steps for _, batches in runs for _, batch in batches)
     bar = tqdm(total=steps, desc="evaluate", unit="step", disable=not progress, file=sys.stderr, unit_scale=True)
     rows: dict[tuple[int, str], dict[str, Any]] = {}
     traces: dict[tuple[str, str], Episode] = {}
-    for name in names:
-        agent = agents.get(name)
-        for members, batch in by_extra[repr(sorted(extra_of(name).items()))]:
-            bar.set_postfix_str(f"{name} on {len(members)} scenario(s)")
-            if agent is None:
-                policy = make_policy(name, batch)
-            else:
-                policy = agent.load_for(batch) if hasattr(agent, "load_for") else agent
-            if hasattr(policy, "row_block"):  # each scenario's rows inferred on their own, as alone
-                policy.row_block = seeds
-            episodes = split_episode(run_policy(batch, policy, progress=bar.update), [seeds] * len(members))
-            for i, ep in zip(members, episodes, strict=True):
-                sc = scenarios[i]
-                per_seed = episode_metrics(ep, settle, batch.current_max)
-                row: dict[str, Any] = {"scenario": sc.name, **asdict(sc), "policy": name, "seeds": seeds}
-                if getattr(policy, "row_is_bound", None) is not None:  # the limit: never ranked as a controller
-                    row["bound"] = "bound" if policy.row_is_bound[members.index(i) * seeds] else "model replay"
-                for key in METRICS:
-                    vals = np.array([r[key] for r in per_seed])
-                    row[key] = float(np.mean(vals))
-                    row[key + "_std"] = float(np.std(vals))
-                rows[(i, name)] = row
-                if keep is None or keep(sc, name):
-                    traces[(sc.name, name)] = ep
+    for group, batches in runs:
+        for members, batch in batches:
+            bar.set_postfix_str(f"{len(group)} policies on {len(members)} scenario(s)")
+            built = []
+            for c, name in enumerate(group):
+                view = BatchRows(batch, batch.rows_of_copy(c))
+                agent = agents.get(name)
+                if agent is None:
+                    policy = make_policy(name, view)
+                else:
+                    policy = agent.load_for(view) if hasattr(agent, "load_for") else agent
+                if hasattr(policy, "row_block"):  # each scenario's rows inferred on their own, as alone
+                    policy.row_block = seeds
+                built.append((policy, view.rows))
+            mux = RowPolicies(built)
+            ep = run_policy(batch, mux, progress=bar.update)
+            for (policy, own), name, spent in zip(built, group, mux.spent, strict=True):
+                mine = episode_rows(ep, own, spent / (batch.n_steps * own.size) * 1e6)
+                for i, sc_ep in zip(members, split_episode(mine, [seeds] * len(members)), strict=True):
+                    sc = scenarios[i]
+                    per_seed = episode_metrics(sc_ep, settle, batch.current_max)
+                    row: dict[str, Any] = {"scenario": sc.name, **asdict(sc), "policy": name, "seeds": seeds}
+                    if getattr(policy, "row_is_bound", None) is not None:  # the limit: never ranked as a controller
+                        row["bound"] = "bound" if policy.row_is_bound[members.index(i) * seeds] else "model replay"
+                    for key in METRICS:
+                        vals = np.array([r[key] for r in per_seed])
+                        row[key] = float(np.mean(vals))
+                        row[key + "_std"] = float(np.std(vals))
+                    rows[(i, name)] = row
+                    if keep is None or keep(sc, name):
+                        traces[(sc.name, name)] = sc_ep
     bar.close()
     for venv in venvs:
         venv.close()

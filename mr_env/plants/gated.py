@@ -586,10 +586,15 @@ def _solve_current(coef: np.ndarray, w: np.ndarray, inv_is: float, current_max: 
         lin = np.where(np.abs(a1) > 0, (w - a0) / a1, 0.0)
         r1 = np.where(small, lin, (-a1 + sq) / (2.0 * a2))
         r2 = np.where(small, lin, (-a1 - sq) / (2.0 * a2))
-    cands = np.stack([np.zeros_like(w), np.full_like(w, cmax), np.clip(r1, 0, cmax), np.clip(r2, 0, cmax)])
-    cands = np.nan_to_num(cands, nan=0.0)
-    vals = np.abs(a0 + cands * (a1 + cands * a2) - w)
-    best = np.take_along_axis(cands, np.argmin(vals, axis=0)[None], axis=0)[0]
+    # the first candidate with the least error (argmin's choice), candidate by candidate: no stacked copies
+    best = np.zeros_like(w)
+    err = np.abs(a0 + best * (a1 + best * a2) - w)
+    for c in (np.full_like(w, cmax), np.clip(r1, 0, cmax), np.clip(r2, 0, cmax)):
+        c[np.isnan(c)] = 0.0
+        e = np.abs(a0 + c * (a1 + c * a2) - w)
+        better = e < err
+        np.copyto(best, c, where=better)
+        np.copyto(err, e, where=better)
     return best / inv_is
 
 
