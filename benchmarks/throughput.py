@@ -9,8 +9,10 @@
   env and for random scenarios (:data:`RESET_SCENARIOS`); target ≤ 0.2 s;
 * the training mix (:data:`TRAINING_MIX`: reachable reference, road, random multisine δ, random plant
   variation, 1.5 s) against the default env at the same N: one whole episode (reset and every step; target
-  ≤ 1.5×), and the memory a reset of all rows allocates at its peak (tracemalloc) with the episode arrays it
-  keeps (``--only-random`` runs this part alone, e.g. to compare two versions of the code);
+  ≤ 1.5×), the time the plant's memory of the rows' random motions takes alone (the default env's sine motion
+  shares one; the training mix can cost no less), and the memory a reset of all rows allocates at its peak
+  (tracemalloc) with the episode arrays it keeps (``--only-random`` runs this part alone, e.g. to compare two
+  versions of the code);
 * the cascade controller's compute per step (``predict`` on one observation, and per row on a batch of
   1024): the 10 kHz loop leaves 100 µs.
 
@@ -143,10 +145,27 @@ def reset_memory(n: int, kwargs: dict) -> dict[str, float]:
     return {"reset_peak_mib": peak / 2**20, "episode_arrays_mib": held / 2**20}
 
 
+def memory_floor(n: int) -> float:
+    """Seconds the Hammerstein plant's memory (its hysteresis units, :meth:`HammersteinPlant.memory`) takes over one
+    training-mix episode of ``n`` rows: a random motion per row needs its own, where the default env's sine motion
+    shares one. No episode of the training mix can cost less than this on top of the steps."""
+    venv = make_native(n, TRAINING_MIX)
+    venv.reset(seed=0)
+    ep = venv.unwrapped.episode if hasattr(venv, "unwrapped") else venv.episode
+    x, v = (np.ascontiguousarray(getattr(ep, k)[:, 1:].T) for k in ("x", "v"))  # the whole episode's motion
+    plant = venv.unwrapped.plant if hasattr(venv, "unwrapped") else venv.plant
+    t0 = time.perf_counter()
+    plant.memory(x, v, state=np.zeros((n, plant.memory_size)))  # from rest, computed (not a cached column)
+    seconds = time.perf_counter() - t0
+    venv.close()
+    return seconds
+
+
 def random_scenarios(n: int) -> dict:
     """The training mix against the default env at ``n`` rows: reset, whole episode, memory."""
     resets = {name: time_reset(n, kwargs) for name, kwargs in RESET_SCENARIOS.items()}
     default_episode, mix_episode = time_episode(n, {}), time_episode(n, TRAINING_MIX)
+    floor = memory_floor(n)
     out = {
         "num_envs": n,
         "vector_reset_all_rows_s_by_scenario": resets,
@@ -155,6 +174,8 @@ def random_scenarios(n: int) -> dict:
         "default_episode_s": default_episode,
         "training_mix_episode_s": mix_episode,
         "ratio_training_mix_episode_over_default": mix_episode / default_episode,
+        "training_mix_memory_run_s": floor,
+        "ratio_memory_run_over_default_episode": floor / default_episode,
         "training_mix_memory": reset_memory(n, TRAINING_MIX),
         "default_memory": reset_memory(n, {}),
     }
@@ -163,6 +184,10 @@ def random_scenarios(n: int) -> dict:
     print(
         f"one whole episode of {n} rows: default {default_episode:.2f} s, training mix {mix_episode:.2f} s, "
         f"ratio {mix_episode / default_episode:.2f} (target <= 1.5)"
+    )
+    print(
+        f"of which the plant's memory of {n} random motions alone: {floor:.2f} s, "
+        f"{floor / default_episode:.2f}× the default episode (the default env shares one memory)"
     )
     for name in ("default", "training_mix"):
         m = out[f"{name}_memory"]
@@ -211,6 +236,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--json", type=Path, help="write the figures to this JSON file")
     parser.add_argument("--only-random", action="store_true", help="only the resets, episodes and memory")
     args = parser.parse_args(argv)
+    # one BLAS thread, as in mrdamper evaluate: the env's products are small and per row, and a second thread only
+    # contends with the run on a 2-core machine (the figures varied by 1.7x between runs with it)
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(1, user_api="blas")
     if args.only_random:
         result = {**random_scenarios(args.num_envs), "python": platform.python_version()}
         if args.json:

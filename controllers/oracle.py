@@ -31,7 +31,10 @@ solution, quantised exactly as the env will apply it (float32 actions), so the e
 from __future__ import annotations
 
 import hashlib
+import multiprocessing
+import os
 import time
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from typing import Any
 
@@ -257,6 +260,29 @@ class LimitProblem:
         )
 
 
+def _default_jobs() -> int:
+    """The CPUs this process may use, or 1 inside a worker process (no pool within a pool)."""
+    if multiprocessing.parent_process() is not None:
+        return 1
+    return max(len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1), 1)
+
+
+def _solve_one(problem: LimitProblem, start: np.ndarray | None, maxiter: int) -> tuple[LimitSolution, float]:
+    """One problem's solution and the projected gradient at its start (what its KKT residual is relative to)."""
+    sol = problem.solve(start=start, maxiter=maxiter)
+    return sol, problem._pg0
+
+
+def _solve_all(
+    tasks: list[tuple[LimitProblem, np.ndarray | None, int]], jobs: int
+) -> list[tuple[LimitSolution, float]]:
+    """:func:`_solve_one` of every task, in up to ``jobs`` processes when there are several."""
+    if jobs <= 1 or len(tasks) <= 1:
+        return [_solve_one(*task) for task in tasks]
+    with ProcessPoolExecutor(min(jobs, len(tasks))) as pool:
+        return list(pool.map(_solve_one, *zip(*tasks, strict=True)))
+
+
 def _base(env: Any) -> Any:
     """The env object that holds ``episode`` and ``plant`` (a vector env, or a single env unwrapped)."""
     return env if hasattr(env, "episode") else getattr(env, "unwrapped", env)
@@ -342,14 +368,22 @@ class OraclePolicy:
         model: on a plant without its own memory (the rig) the gated model whose optimal currents are replayed
             (default: the shipped identified ``"forward"`` model) — a model-optimal replay, not a bound.
         maxiter: L-BFGS-B iteration limit.
+        jobs: processes for the distinct problems of an episode start (default the CPUs; 1 inside a worker).
     """
 
     is_bound = True
 
-    def __init__(self, env: Any, settle: float = DEFAULT_SETTLE, model: Any = None, maxiter: int = 500) -> None:
+    def __init__(
+        self, env: Any, settle: float = DEFAULT_SETTLE, model: Any = None, maxiter: int = 500, jobs: int | None = None
+    ) -> None:
         self.env = env
         self.settle = float(settle)
         self.maxiter = int(maxiter)
+        #: processes solving an episode start's distinct problems at once (default: the CPUs, 1 inside a worker
+        #: process); each solve is the same numbers in any process
+        self.jobs = _default_jobs() if jobs is None else int(jobs)
+        if self.jobs < 1:
+            raise ValueError(f"jobs must be a positive number of processes, got {jobs!r}")
         #: (env, row) of each of the policy's rows: a single or vector env's own, those of the envs of a
         #: :class:`mr_env.rollout.VectorEnvBatch` side by side, or the rows a :class:`mr_env.rollout.BatchRows` names
         given = getattr(env, "env_rows", None)
@@ -383,27 +417,35 @@ class OraclePolicy:
         return cls(env, **kwargs)
 
     def solve_rows(self, rows: np.ndarray) -> None:
-        """Solve the problems of ``rows`` of the env's present episode."""
+        """Solve the problems of ``rows`` of the env's present episode (the distinct ones, in :attr:`jobs`
+        processes at once)."""
         n, T = len(self._rows), self._T
         if self._actions is None or self._actions.shape != (n, T):
             self._actions = np.zeros((n, T), dtype=np.float32)
+        todo: dict[bytes, tuple[Any, LimitProblem, np.ndarray | None, list[int]]] = {}
         for r in rows:
             e, row = self._rows[int(r)]
             problem = episode_problem(e, row, self.settle, self._model[id(e)])
             key = problem.fingerprint()
             if key in self._cache:  # rows of one deterministic scenario are the same problem: solve it once
                 self._actions[r], self.solutions[int(r)] = self._cache[key]
-                continue
-            # a reachable reference is the plant's response to a hidden current: start there (its limit is 0)
-            hidden = getattr(e.episode, "hidden_current", None)
-            start = hidden[row] if hidden is not None and e.plant.action_unit == "A" else None
-            sol = problem.solve(start=start, maxiter=self.maxiter)
+            elif key in todo:
+                todo[key][3].append(int(r))
+            else:
+                # a reachable reference is the plant's response to a hidden current: start there (its limit is 0)
+                hidden = getattr(e.episode, "hidden_current", None)
+                start = hidden[row] if hidden is not None and e.plant.action_unit == "A" else None
+                todo[key] = (e, problem, start, [int(r)])
+        solved = _solve_all([(p, start, self.maxiter) for _, p, start, _ in todo.values()], self.jobs)
+        for (key, (e, problem, _, same)), (sol, pg0) in zip(todo.items(), solved, strict=True):
             # what the env will apply: the float32 action's current, and the force and errors that gives
-            self._actions[r], applied = quantise_action(e, sol.action)
-            self.solutions[int(r)] = problem.solution(
-                applied, sol.iterations, sol.evaluations, sol.seconds, sol.converged, sol.message
+            action, applied = quantise_action(e, sol.action)
+            solution = problem.solution(
+                applied, sol.iterations, sol.evaluations, sol.seconds, sol.converged, sol.message, pg0
             )
-            self._cache[key] = (self._actions[r].copy(), self.solutions[int(r)])
+            self._cache[key] = (action, solution)
+            for r in same:
+                self._actions[r], self.solutions[r] = action, solution
 
     def predict(
         self,

@@ -32,6 +32,7 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+from threadpoolctl import threadpool_limits
 from tqdm.auto import tqdm
 
 import mr_env  # noqa: F401  (registers the env)
@@ -449,7 +450,12 @@ def run(args: argparse.Namespace) -> int:
     except ValueError as exc:
         raise SystemExit(str(exc)) from None
     scenarios = scenarios_from(args)
-    results, traces = evaluate(scenarios, args.policies, agents, args.seeds, args.duration, args.settle, not args.quiet)
+    # the policies' and the envs' matrix products are small: BLAS threads only add contention (on 2 cores the
+    # main job ran 10 % slower with them)
+    with threadpool_limits(1, user_api="blas"):
+        results, traces = evaluate(
+            scenarios, args.policies, agents, args.seeds, args.duration, args.settle, not args.quiet
+        )
     meta = {
         "command": "mrdamper " + " ".join(sys.argv[1:]) if sys.argv[1:2] == ["evaluate"] else "mrdamper evaluate",
         "seeds": args.seeds,

@@ -358,3 +358,26 @@ def run(args: argparse.Namespace) -> int:
     except ValueError as exc:
         raise SystemExit(f"mrdamper tables: {exc}") from None
     return 0
+
+
+@register_table("throughput-random", "docs/results/throughput_random.json", align="lrrl")
+def _throughput_random(data: dict[str, Any]) -> Rows:
+    """The training mix against the default env at N rows: resets, a whole episode, the memory floor, memory."""
+    n = data["num_envs"]
+    resets = data["vector_reset_all_rows_s_by_scenario"]
+    default, mix = data["default_episode_s"], data["training_mix_episode_s"]
+    rows = [[f"reset of {n} rows: {name}", f"{s:.3f} s", "", "≤ 0.2 s"] for name, s in resets.items()]
+    rows += [
+        [f"one whole episode of {n} rows (reset and 15 000 steps): default env", f"{default:.2f} s", "1.00", ""],
+        ["the same: training mix", f"{mix:.2f} s", f"{mix / default:.2f}", "≤ 1.5 × default"],
+        [
+            "of which the plant's memory alone (no env)",
+            f"{data['training_mix_memory_run_s']:.2f} s",
+            f"{data['ratio_memory_run_over_default_episode']:.2f}",
+            "",
+        ],
+    ]
+    for name in ("default", "training_mix"):
+        m = data[f"{name}_memory"]
+        rows.append([f"reset peak allocation, {name.replace('_', ' ')}", f"{m['reset_peak_mib']:.0f} MiB", "", ""])
+    return ["measurement", "figure", "× default episode", "target"], rows

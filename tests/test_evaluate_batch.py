@@ -66,3 +66,68 @@ def test_a_batch_needs_one_interface():
         VectorEnvBatch([one], blocks=[2])
     with pytest.raises(ValueError, match="at least one"):
         VectorEnvBatch([])
+
+
+def test_policies_in_one_batch_give_each_policys_own_figures():
+    policies = ["cascade", "pid", "oracle"]
+    together = evaluate(SCENARIOS[:4], policies, {}, 2, 0.15, 0.1, progress=False)[0]
+    alone = {
+        (r["scenario"], r["policy"]): r
+        for p in policies
+        for r in evaluate(SCENARIOS[:4], [p], {}, 2, 0.15, 0.1, progress=False)[0]
+    }
+    assert figures(together) == figures([alone[(r["scenario"], r["policy"])] for r in together])
+    assert all(r["policy_us"] > 0 for r in together)
+
+
+MIX = {"reference": "reachable", "excitation": "road", "disturbance": "random_multisine", "plant_variation": "random"}
+
+
+def test_replica_rows_run_their_sources_episodes():
+    """Rows 2, 3 replicate rows 0, 1: with other actions they give what an env of their sources' seeds gives."""
+    venv = gym.make_vec("MRDamperForceTracking-v0", num_envs=4, duration=0.05, **MIX)
+    alone = gym.make_vec("MRDamperForceTracking-v0", num_envs=2, duration=0.05, **MIX)
+    obs = venv.reset(seed=[3, 4, 99, 98], options={"episode_of": np.array([0, 1, 0, 1])})[0]
+    np.testing.assert_array_equal(obs[2:], alone.reset(seed=3)[0])
+    rng = np.random.default_rng(0)
+    for _ in range(venv.unwrapped.n_steps):
+        a = rng.uniform(-1, 1, (4, 1)).astype(np.float32)
+        out, ref = venv.step(a), alone.step(a[2:])
+        for got, want in zip(out[:2], ref[:2], strict=True):
+            np.testing.assert_array_equal(got[2:], want)
+    ep = venv.unwrapped.episode
+    np.testing.assert_array_equal(ep.reference[2:], alone.unwrapped.episode.reference)
+    np.testing.assert_array_equal(ep.infeasible[2:], alone.unwrapped.episode.infeasible)
+
+
+def test_replica_sources_are_checked():
+    venv = gym.make_vec("MRDamperForceTracking-v0", num_envs=3, duration=0.01, **MIX)
+    with pytest.raises(ValueError, match="3 row indices"):
+        venv.reset(seed=0, options={"episode_of": [0, 1]})
+    with pytest.raises(ValueError, match="itself a replica"):
+        venv.reset(seed=0, options={"episode_of": np.array([0, 0, 1])})
+    venv.reset(seed=0, options={"episode_of": np.array([0, 1, 0])})
+    with pytest.raises(ValueError, match=r"rows \[2\] share the episodes of rows being reset"):
+        venv.reset(options={"reset_mask": np.array([True, False, False])})
+    with pytest.raises(ValueError, match="not reset with them"):
+        venv.reset(options={"reset_mask": np.array([False, False, True]), "episode_of": np.array([0, 1, 1])})
+    venv.reset(seed=0)  # every row its own again
+    assert np.array_equal(venv.unwrapped.episode.source, np.arange(3))
+
+
+def test_row_policies_need_the_rows_once():
+    from mr_env.rollout import RowPolicies
+
+    class Const:
+        def __init__(self, v):
+            self.v = v
+
+        def predict(self, obs, state=None, episode_start=None, deterministic=True):
+            return np.full((obs.shape[0], 1), self.v, dtype=np.float32), state
+
+    mux = RowPolicies([(Const(0.5), np.array([0, 2])), (Const(-1.0), np.array([1]))])
+    action, states = mux.predict(np.zeros((3, 8)))
+    np.testing.assert_array_equal(action[:, 0], [0.5, -1.0, 0.5])
+    assert states == [None, None] and all(s >= 0 for s in mux.spent)
+    with pytest.raises(ValueError, match="exactly once"):
+        RowPolicies([(Const(0.0), np.array([0, 1])), (Const(0.0), np.array([1]))])

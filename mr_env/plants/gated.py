@@ -589,8 +589,8 @@ def _solve_current(coef: np.ndarray, w: np.ndarray, inv_is: float, current_max: 
     # the first candidate with the least error (argmin's choice), candidate by candidate: no stacked copies
     best = np.zeros_like(w)
     err = np.abs(a0 + best * (a1 + best * a2) - w)
-    for c in (np.full_like(w, cmax), np.clip(r1, 0, cmax), np.clip(r2, 0, cmax)):
-        c[np.isnan(c)] = 0.0
+    for c in (np.full_like(w, cmax), np.minimum(np.maximum(r1, 0.0), cmax), np.minimum(np.maximum(r2, 0.0), cmax)):
+        np.copyto(c, 0.0, where=c != c)  # NaN (a 0/0 root) -> 0
         e = np.abs(a0 + c * (a1 + c * a2) - w)
         better = e < err
         np.copyto(best, c, where=better)

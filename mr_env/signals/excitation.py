@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 
 from mr_env.signals.references import SignalLike, SignalRegistry
-from mr_env.signals.sinusoids import grid_step, sinusoid_sums
+from mr_env.signals.sinusoids import ROW_CHUNK, grid_step, sinusoid_sums
 
 #: Half of the RD-8041-1 stroke (74 mm): the largest displacement magnitude an excitation may reach (m).
 STROKE_HALF = 0.037
@@ -301,7 +301,9 @@ class RoadExcitation(Excitation):
         for road in roads:
             if road._amplitudes is None:
                 groups.setdefault((road.n_components, road.horizon, road.band), []).append(road)
-        for group in groups.values():
+        # in chunks of rows: the pairs' arrays of a whole env would dominate a reset's memory
+        chunks = [g[i : i + ROW_CHUNK] for g in groups.values() for i in range(0, len(g), ROW_CHUNK)]
+        for group in chunks:
             unit = np.stack([r._shape for r in group])
             omega = np.stack([r._omega for r in group])
             phases = np.stack([r.phases for r in group])
