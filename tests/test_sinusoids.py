@@ -69,10 +69,10 @@ def test_irregular_times_take_the_direct_path():
 def test_rotation_table_is_cos_and_sin():
     _, w, _ = components(2, 6)
     table = rotation_table(w, 1e-4)
-    angle = w[:, :, None] * (np.arange(BLOCK) * 1e-4)
-    assert table.shape == (2, 12, BLOCK)
-    np.testing.assert_allclose(table[:, :6], np.cos(angle), atol=1e-15)
-    np.testing.assert_allclose(table[:, 6:], np.sin(angle), atol=1e-15)
+    angle = (np.arange(BLOCK) * 1e-4)[:, None, None] * w
+    assert table.shape == (BLOCK, 2, 12)
+    np.testing.assert_allclose(table[:, :, :6], np.cos(angle), atol=1e-15)
+    np.testing.assert_allclose(table[:, :, 6:], np.sin(angle), atol=1e-15)
 
 
 def test_bad_arguments():

@@ -78,42 +78,52 @@ def hysteresis_step(
     Exact for a held r = ẋ - β z: with s = κ Ts r, towards saturation (z s ≥ 0) z' = tanh(atanh z + s)
     = (z + tanh s)/(1 + z tanh s); away from it z' = z + s, or tanh(z + s) once z has crossed 0. Written
     without branches or masks (``np.where`` is slow on the env's hot path): the tanh argument is
-    z + s - [z s ≥ 0] z. ``work`` holds scratch buffers (no allocation per step). Returns the new states
-    (written into ``out`` if given)."""
+    z + s - [z s ≥ 0] z. ``work`` holds scratch buffers (no allocation per step) and the constants tiled to
+    (n, H): every operation then runs on contiguous arrays of one shape, one loop over all n H values rather
+    than one per row (the same numbers: elementwise operations). Returns the new states (written into ``out``
+    if given)."""
     w = work if work is not None else HysteresisWork(z.shape, kappa, beta, ts)
     s, lin, arg, t, g, tmp, grow, cross = w.s, w.lin, w.arg, w.t, w.g, w.tmp, w.grow, w.cross
     out = np.empty_like(z) if out is None else out
-    np.multiply(v, w.k_ts, out=s)
-    np.multiply(z, w.kb_ts, out=tmp)
+    zc = z if z.flags.c_contiguous else w.z
+    if zc is w.z:
+        np.copyto(zc, z)
+    np.copyto(w.v, v)  # ẋ per row, tiled over the units
+    np.multiply(w.v, w.k_ts, out=s)
+    np.multiply(zc, w.kb_ts, out=tmp)
     s -= tmp  # s = κ Ts (ẋ - β z)
-    np.multiply(z, s, out=tmp)
+    np.multiply(zc, s, out=tmp)
     np.greater_equal(tmp, 0.0, out=grow)
-    np.add(z, s, out=lin)
-    np.multiply(lin, z, out=tmp)
+    np.add(zc, s, out=lin)
+    np.multiply(lin, zc, out=tmp)
     np.less(tmp, 0.0, out=cross)
-    np.multiply(grow, z, out=tmp)
+    np.multiply(grow, zc, out=tmp)
     np.subtract(lin, tmp, out=arg)  # s where growing, z + s where shrinking
     np.tanh(arg, out=t)
-    np.multiply(z, t, out=tmp)
+    np.multiply(zc, t, out=tmp)
     tmp += 1.0
-    np.add(z, t, out=g)
+    np.add(zc, t, out=g)
     g /= tmp  # the growing branch
     np.subtract(t, lin, out=tmp)
     tmp *= cross
     tmp += lin  # the shrinking branch: z + s, or tanh(z + s) past 0
     np.subtract(g, tmp, out=g)
     g *= grow
-    np.add(tmp, g, out=out)
-    return np.clip(out, -_Z_LIMIT, _Z_LIMIT, out=out)
+    np.add(tmp, g, out=g)
+    np.clip(g, -_Z_LIMIT, _Z_LIMIT, out=g)
+    np.copyto(out, g)
+    return out
 
 
 class HysteresisWork:
-    """Scratch buffers and constants of :func:`hysteresis_step` for states of one shape."""
+    """Scratch buffers and constants of :func:`hysteresis_step` for states of one shape (n, H): the constants
+    κ Ts and κ β Ts tiled to the shape, so that no operation broadcasts."""
 
     def __init__(self, shape: tuple[int, ...], kappa: np.ndarray, beta: np.ndarray, ts: float) -> None:
-        self.k_ts = np.asarray(kappa, float) * ts
-        self.kb_ts = self.k_ts * np.asarray(beta, float)
-        self.s, self.lin, self.arg, self.t, self.g, self.tmp = (np.empty(shape) for _ in range(6))
+        k_ts = np.asarray(kappa, float) * ts
+        self.k_ts = np.ascontiguousarray(np.broadcast_to(k_ts, shape))
+        self.kb_ts = np.ascontiguousarray(np.broadcast_to(k_ts * np.asarray(beta, float), shape))
+        self.s, self.lin, self.arg, self.t, self.g, self.tmp, self.z, self.v = (np.empty(shape) for _ in range(8))
         self.grow, self.cross = np.empty(shape, dtype=bool), np.empty(shape, dtype=bool)
 
 

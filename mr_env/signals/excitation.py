@@ -310,17 +310,27 @@ class RoadExcitation(Excitation):
             first = group[0]
             grid = first.horizon_grid()
             mean_square = _grid_mean_square(unit * omega, omega, phases, grid.size, float(grid[1] - grid[0]))
-            peak = _continuous_peak(unit, omega, phases, first.horizon, first.band[1], first.PEAK_SAMPLES_PER_PERIOD,
-                                    first.PEAK_NEWTON_STEPS)  # fmt: skip
             rms = np.sqrt(mean_square)
+            scale0 = np.array([r.rms_velocity for r in group]) / rms
+            # the peak of the unscaled realisation matters only above peak_displacement / scale
+            limit = np.array([r.peak_displacement for r in group]) / scale0
+            peak = first._peak_of(unit, omega, phases, limit)
             for j, road in enumerate(group):
                 scale = road.rms_velocity / float(rms[j])
-                if scale * float(peak[j]) > road.peak_displacement:
+                if scale * float(peak[j]) > road.peak_displacement:  # (NaN: below the limit, not refined)
                     scale *= road.peak_displacement / (scale * float(peak[j])) * (1.0 - 1e-12)
                 road._amplitudes = scale * road._shape
                 road._velocity_amplitudes = road._omega * road._amplitudes
-                road._peak = scale * float(peak[j])
+                road._scale = scale
+                road._peak = None if math.isnan(peak[j]) else scale * float(peak[j])
                 road._rms_velocity = scale * float(rms[j])
+
+    def _peak_of(
+        self, unit: np.ndarray, omega: np.ndarray, phases: np.ndarray, limit: np.ndarray | None = None
+    ) -> np.ndarray:
+        """:func:`_continuous_peak` of (m, K) unscaled components of this configuration."""
+        return _continuous_peak(unit, omega, phases, self.horizon, self.band[1], self.PEAK_SAMPLES_PER_PERIOD,
+                                self.PEAK_NEWTON_STEPS, limit)  # fmt: skip
 
     def _scaled(self) -> RoadExcitation:
         if self._amplitudes is None:
@@ -341,8 +351,13 @@ class RoadExcitation(Excitation):
 
     @property
     def peak(self) -> float:
-        """Largest |x| over [0, ``horizon``] (m); ≤ ``peak_displacement``."""
-        return self._scaled()._peak
+        """Largest |x| over [0, ``horizon``] (m); ≤ ``peak_displacement`` (refined when first asked for where the
+        scale did not need it)."""
+        road = self._scaled()
+        if road._peak is None:
+            peak = self._peak_of(self._shape[None], self._omega[None], self.phases[None])
+            road._peak = road._scale * float(peak[0])
+        return road._peak
 
     @property
     def realised_rms_velocity(self) -> float:
@@ -416,18 +431,29 @@ def _grid_mean_square(c: np.ndarray, omega: np.ndarray, phases: np.ndarray, n_po
 
 
 def _continuous_peak(
-    a: np.ndarray, omega: np.ndarray, phases: np.ndarray, horizon: float, top: float, per_period: int, steps: int
+    a: np.ndarray,
+    omega: np.ndarray,
+    phases: np.ndarray,
+    horizon: float,
+    top: float,
+    per_period: int,
+    steps: int,
+    limit: np.ndarray | None = None,
 ) -> np.ndarray:
     """max over [0, horizon] of |Σ_i a_i sin(ω_i t + φ_i)| for (m, K) components, (m,): the maximum on a grid of
     ``per_period`` samples a period of the frequency ``top`` (Hz), refined by Newton's method on ẋ = 0 from every
-    grid point that the curvature bound ½ max|ẍ| Δt² leaves as a candidate (within one step of it)."""
+    grid point that the curvature bound ½ max|ẍ| Δt² leaves as a candidate (within one step of it). With
+    ``limit`` (m,), a row whose grid maximum plus that bound stays below its limit is NaN (not refined): its
+    maximum is below the limit. A row's value depends on its own components only."""
     n = max(math.ceil(horizon * top * per_period - 1e-9), 1)
     grid = np.linspace(0.0, horizon, n + 1)
     dt = float(grid[1] - grid[0])
     ax = np.abs(sinusoid_sums(a, omega, phases, grid, 1)[0])
     best = ax.max(axis=1)
     accel = a * omega * omega  # |ẍ| ≤ Σ a_i ω_i²
-    rows, index = np.nonzero(ax >= (best - 0.5 * accel.sum(axis=1) * dt * dt)[:, None])
+    margin = 0.5 * accel.sum(axis=1) * dt * dt
+    below = np.zeros(best.shape, dtype=bool) if limit is None else best + margin < limit
+    rows, index = np.nonzero((ax >= (best - margin)[:, None]) & ~below[:, None])
     t = grid[index]
     lo, hi = np.maximum(t - dt, 0.0), np.minimum(t + dt, horizon)
     amp, om, ph0, acc = a[rows], omega[rows], phases[rows], accel[rows]
@@ -438,6 +464,7 @@ def _continuous_peak(
         np.fmax.at(best, rows, np.abs((s * amp).sum(axis=1)))
         with np.errstate(divide="ignore", invalid="ignore"):
             t = np.clip(t + (np.cos(ph) * vel).sum(axis=1) / (s * acc).sum(axis=1), lo, hi)  # t - ẋ/ẍ
+    best[below] = np.nan
     return best
 
 

@@ -55,20 +55,21 @@ def grid_step(t: np.ndarray) -> float | None:
 
 
 def rotation_table(omega: np.ndarray, step: float) -> np.ndarray:
-    """[cos; sin] of ω τ h for τ = 0 … BLOCK - 1: (m, 2K, BLOCK) for ω (m, K) rad/s and the step h (s). By
+    """[cos | sin] of ω τ h for τ = 0 … BLOCK - 1: (BLOCK, m, 2K) for ω (m, K) rad/s and the step h (s). By
     doubling, e^{iω(τ + n)h} = e^{iωτh} e^{iωnh} with e^{iωnh} from cos and sin themselves (six levels, error a few
-    units in the last place): it depends only on ω and h, so every window of a grid gets the same table."""
+    units in the last place): it depends only on ω and h, so every window of a grid gets the same table. τ is the
+    outer axis, so each level is one loop over whole (m, K) planes."""
     m, K = omega.shape
-    table = np.empty((m, 2 * K, BLOCK))
-    c, s = table[:, :K], table[:, K:]
-    c[:, :, 0], s[:, :, 0] = 1.0, 0.0
+    table = np.empty((BLOCK, m, 2 * K))
+    c, s = table[:, :, :K], table[:, :, K:]
+    c[0], s[0] = 1.0, 0.0
     n = 1
     while n < BLOCK:
-        angle = (n * step) * omega[:, :, None]
+        angle = (n * step) * omega
         cn, sn = np.cos(angle), np.sin(angle)
-        c0, s0 = c[:, :, :n], s[:, :, :n]
-        c[:, :, n : 2 * n] = c0 * cn - s0 * sn
-        s[:, :, n : 2 * n] = s0 * cn + c0 * sn
+        c0, s0 = c[:n], s[:n]
+        c[n : 2 * n] = c0 * cn - s0 * sn
+        s[n : 2 * n] = s0 * cn + c0 * sn
         n *= 2
     return table
 
@@ -140,6 +141,6 @@ def _blocks(
         re, im = (er, ei) if d != 1 else (-ei, er)
         right[:, :K, cols] = (im * cd[:, None, :]).transpose(0, 2, 1)
         right[:, K:, cols] = (re * cd[:, None, :]).transpose(0, 2, 1)
-    prod = np.matmul(rotation_table(om, step).transpose(0, 2, 1), right)  # (m, BLOCK, orders · width)
+    prod = np.matmul(rotation_table(om, step).transpose(1, 0, 2), right)  # (m, BLOCK, orders · width)
     blocks = prod.transpose(0, 2, 1).copy().reshape(m, orders, width * BLOCK)  # (m, orders, j τ): samples in order
     out[...] = blocks[:, :, : t.size].transpose(1, 0, 2)
