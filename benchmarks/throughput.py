@@ -164,7 +164,9 @@ def memory_floor(n: int) -> float:
 def random_scenarios(n: int) -> dict:
     """The training mix against the default env at ``n`` rows: reset, whole episode, memory."""
     resets = {name: time_reset(n, kwargs) for name, kwargs in RESET_SCENARIOS.items()}
-    default_episode, mix_episode = time_episode(n, {}), time_episode(n, TRAINING_MIX)
+    # the default env's episode is a few seconds and varies between runs on a shared machine: the median of 3
+    default_episode = float(np.median([time_episode(n, {}) for _ in range(3)]))
+    mix_episode = time_episode(n, TRAINING_MIX)
     floor = memory_floor(n)
     out = {
         "num_envs": n,
