@@ -5,6 +5,9 @@
   SB3's ``make_vec_env`` (DummyVecEnv); the ratio (goal ≥ 1.0).
 * SAC: the same, and the share of SAC's wall time spent stepping the env.
 
+Each is the median of ``--repeats`` runs, ours and Pendulum-v1 alternating, torch on ``--threads`` threads: on
+a 2-core machine one run pair's ratio varied from 0.71 to 1.17 for SAC, whose wall time is its updates.
+
     python benchmarks/rl_throughput.py --json results/rl_throughput.json
 """
 
@@ -15,6 +18,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import VecEnvWrapper
 
@@ -63,24 +67,41 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--n-envs", type=int, default=16, help="rows / envs (default 16)")
     parser.add_argument("--ppo-steps", type=int, default=65536, help="PPO env-steps per run (default 65536)")
     parser.add_argument("--sac-steps", type=int, default=4000, help="SAC env-steps per run (default 4000)")
+    parser.add_argument("--repeats", type=int, default=3, help="runs of each, alternating; medians (default 3)")
+    parser.add_argument("--threads", type=int, default=1, help="torch threads (default 1, as training runs)")
     parser.add_argument("--json", type=Path, help="write the figures to this JSON file")
     args = parser.parse_args(argv)
-    out: dict[str, Any] = {"n_envs": args.n_envs}
-    print(f"SB3 training env-steps/s, n_envs = {args.n_envs}, the shipped hyperparameters")
+    import torch
+
+    torch.set_num_threads(args.threads)
+    out: dict[str, Any] = {"n_envs": args.n_envs, "repeats": args.repeats, "torch_threads": args.threads}
+    print(
+        f"SB3 training env-steps/s, n_envs = {args.n_envs}, the shipped hyperparameters, median of {args.repeats} "
+        "runs of each, alternating"
+    )
     for algo, steps in (("ppo", args.ppo_steps), ("sac", args.sac_steps)):
-        ours, ours_env = rate(algo, make_training_env(args.n_envs, 0, action_repeat=1), steps)
-        pend, pend_env = rate(algo, make_vec_env("Pendulum-v1", n_envs=args.n_envs, seed=0), steps)
+        runs = []
+        for _ in range(args.repeats):  # alternating, so a slow spell of the machine hits both alike
+            runs.append(
+                (
+                    *rate(algo, make_training_env(args.n_envs, 0, action_repeat=1), steps),
+                    *rate(algo, make_vec_env("Pendulum-v1", n_envs=args.n_envs, seed=0), steps),
+                )
+            )
+        ours, ours_env, pend, pend_env = (float(np.median(col)) for col in zip(*runs, strict=True))
         out[algo] = {
             "ours": ours,
             "pendulum": pend,
             "ratio": ours / pend,
+            "ratio_per_run": [r[0] / r[2] for r in runs],
             "env_share": ours_env,
             "pendulum_env_share": pend_env,
         }
         goal = " (goal >= 1.0)" if algo == "ppo" else ""
         print(
             f"  {algo.upper()}: ours {ours:8.0f}, Pendulum-v1 {pend:8.0f}, ratio {ours / pend:.2f}{goal}; "
-            f"time in the env {ours_env:.0%} (Pendulum {pend_env:.0%})"
+            f"time in the env {ours_env:.0%} (Pendulum {pend_env:.0%}); per run "
+            + ", ".join(f"{r:.2f}" for r in out[algo]["ratio_per_run"])
         )
     if args.json:
         write_json(args.json, out)

@@ -381,3 +381,18 @@ def _throughput_random(data: dict[str, Any]) -> Rows:
         m = data[f"{name}_memory"]
         rows.append([f"reset peak allocation, {name.replace('_', ' ')}", f"{m['reset_peak_mib']:.0f} MiB", "", ""])
     return ["measurement", "figure", "× default episode", "target"], rows
+
+
+@register_table("rl-throughput", "docs/results/rl_throughput.json", align="lrrrrl")
+def _rl_throughput(data: dict[str, Any]) -> Rows:
+    """SB3 training env-steps/s on the training env against Pendulum-v1 (medians), with the env's share of it."""
+    rows = []
+    for algo in ("ppo", "sac"):
+        d = data[algo]
+        per_run = ", ".join(f"{r:.2f}" for r in d.get("ratio_per_run", [d["ratio"]]))
+        rows.append(
+            [algo.upper(), f"{d['ours']:.0f}", f"{d['pendulum']:.0f}", f"{d['ratio']:.2f} ({per_run})",
+             f"{d['env_share']:.0%} ({d['pendulum_env_share']:.0%})", "≥ 1.0"]
+        )  # fmt: skip
+    header = ["algorithm", "ours (steps/s)", "Pendulum-v1 (steps/s)", "ratio (per run)", "in the env (Pendulum)"]
+    return [*header, "goal"], rows
