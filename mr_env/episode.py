@@ -382,7 +382,10 @@ class EpisodeSignals:
             src = self.source[replicas]
             self.scales[replicas] = self.scales[src]
             self.param_factors[replicas] = self.param_factors[src]
-            self._copy_to_replicas(replicas, 0, self.t.size)
+            self._copy_to_replicas(replicas, 0, int(self._raw[src].max()))  # the first window (later: by _fill)
+            noise = self._base["noise"]
+            if noise.shape[1] == self.n:  # drawn whole at reset
+                noise[:, replicas] = noise[:, src]
 
     def _set_sources(self, rows: np.ndarray, sources: Any) -> None:
         """Check and record the rows' sources (their own row where ``sources`` is None)."""
@@ -412,7 +415,7 @@ class EpisodeSignals:
     def _copy_to_replicas(self, replicas: np.ndarray, start: int, stop: int) -> None:
         """The samples [start, stop) of every per-row series, and the rows' progress, from the replicas' sources."""
         src = self.source[replicas]
-        for name in (*self.per_row, "noise", "hidden_current"):
+        for name in (*self.per_row, "hidden_current"):
             base = self._base.get(name)
             if base is not None and base.shape[1] == self.n:
                 base[start:stop, replicas] = base[start:stop, src]

@@ -131,3 +131,13 @@ def test_row_policies_need_the_rows_once():
     assert states == [None, None] and all(s >= 0 for s in mux.spent)
     with pytest.raises(ValueError, match="exactly once"):
         RowPolicies([(Const(0.0), np.array([0, 1])), (Const(0.0), np.array([1]))])
+
+
+def test_replicas_share_the_load_cell_noise():
+    """The noise is drawn whole at reset: a replica gets its source's for the whole episode."""
+    kw = dict(MIX, force_noise_std=5.0, duration=0.02)
+    venv = gym.make_vec("MRDamperForceTracking-v0", num_envs=2, **kw)
+    venv.reset(seed=1, options={"episode_of": np.array([0, 0])})
+    noise = venv.unwrapped.episode.noise
+    np.testing.assert_array_equal(noise[1], noise[0])
+    assert np.any(noise[0] != 0.0)
