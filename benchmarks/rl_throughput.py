@@ -6,7 +6,8 @@
 * SAC: the same, and the share of SAC's wall time spent stepping the env.
 
 Each is the median of ``--repeats`` runs, ours and Pendulum-v1 alternating, torch on ``--threads`` threads: on
-a 2-core machine one run pair's ratio varied from 0.71 to 1.17 for SAC, whose wall time is its updates.
+a shared 2-core machine a single run pair's ratio varies by tens of percent (``ratio_per_run`` shows it), most
+for SAC, whose wall time is its updates.
 
     python benchmarks/rl_throughput.py --json results/rl_throughput.json
 """

@@ -239,7 +239,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--only-random", action="store_true", help="only the resets, episodes and memory")
     args = parser.parse_args(argv)
     # one BLAS thread, as in mrdamper evaluate: the env's products are small and per row, and a second thread only
-    # contends with the run on a 2-core machine (the figures varied by 1.7x between runs with it)
+    # contends with the run on a 2-core machine
     from threadpoolctl import threadpool_limits
 
     threadpool_limits(1, user_api="blas")

@@ -450,8 +450,7 @@ def run(args: argparse.Namespace) -> int:
     except ValueError as exc:
         raise SystemExit(str(exc)) from None
     scenarios = scenarios_from(args)
-    # the policies' and the envs' matrix products are small: BLAS threads only add contention (on 2 cores the
-    # main job ran 10 % slower with them)
+    # the policies' and the envs' matrix products are small: BLAS threads only add contention
     with threadpool_limits(1, user_api="blas"):
         results, traces = evaluate(
             scenarios, args.policies, agents, args.seeds, args.duration, args.settle, not args.quiet
