@@ -80,12 +80,20 @@ class Signal:
 
     def evaluate(self, t: np.ndarray | float) -> Triple:
         """``(y, y', y'')`` at times ``t`` (s), each an array shaped like ``t``."""
-        t = np.asarray(t, dtype=float)
+        tau, active = self._shifted(np.asarray(t, dtype=float))
+        return self._started(self._shape(tau), active, self.offset)
+
+    def _shifted(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The shape's time τ = t - start_time (0 before the start) and where the signal has started."""
         tau = t - self.start_time
         active = tau >= 0.0
-        y, dy, ddy = self._shape(np.where(active, tau, 0.0))
-        y = np.where(active, self.offset + y, self.offset)
-        return y, np.where(active, dy, 0.0), np.where(active, ddy, 0.0)
+        return np.where(active, tau, 0.0), active
+
+    @staticmethod
+    def _started(shape: Triple, active: np.ndarray, offset: Any) -> Triple:
+        """``(y, y', y'')`` from the shape's values: ``offset`` (and zero derivatives) before the start."""
+        y, dy, ddy = shape
+        return np.where(active, offset + y, offset), np.where(active, dy, 0.0), np.where(active, ddy, 0.0)
 
     def __call__(self, t: float) -> tuple[float, float, float]:
         """Scalar convenience: ``(y, y', y'')`` at one time ``t`` (s) as floats."""
@@ -251,14 +259,12 @@ class Multisine(Signal):
         t = np.asarray(t, dtype=float)
         if len({s.amplitudes.size for s in signals}) > 1 or len({s.start_time for s in signals}) > 1:
             return tuple(np.stack(q) for q in zip(*(s.evaluate(t) for s in signals), strict=True))
-        tau = t - signals[0].start_time
-        active = tau >= 0.0
-        y, dy, ddy = sinusoid_sums(
+        tau, active = signals[0]._shifted(t)
+        shape = sinusoid_sums(
             np.stack([s.amplitudes for s in signals]), 2.0 * np.pi * np.stack([s.frequencies for s in signals]),
-            np.stack([s.phases for s in signals]), np.where(active, tau, 0.0), 3,
+            np.stack([s.phases for s in signals]), tau, 3,
         )  # fmt: skip
-        offset = np.array([s.offset for s in signals])[:, None]
-        return np.where(active, offset + y, offset), np.where(active, dy, 0.0), np.where(active, ddy, 0.0)
+        return Signal._started(tuple(shape), active, np.array([s.offset for s in signals])[:, None])
 
 
 class RandomMultisine(Multisine):
