@@ -147,6 +147,7 @@ class AgentPolicy:
         history_rate: str = "env",
     ) -> None:
         self.model, self.obs_rms, self.clip_obs, self.epsilon = model, obs_rms, float(clip_obs), float(epsilon)
+        self._composer: ActionComposer | None = None
         self.base, self.residual_scale, self.action_repeat = base, float(residual_scale), int(action_repeat)
         self.history, self.history_stride = int(history), int(history_stride)
         self.history_encoding, self.history_rate = history_encoding, history_rate
@@ -158,13 +159,23 @@ class AgentPolicy:
         self._lstm: Any = None
         self._history: Any = None
         self.metadata = dict(metadata or {})
-        self._composer: ActionComposer | None = None
         self._count = np.zeros(0, dtype=int)
         self._held = np.zeros((0, 1), dtype=np.float32)
         #: rows inferred together (None: the whole batch): a matrix product's rounding depends on how many rows
         #: it has, so a batch of several envs' rows (``mrdamper evaluate``) infers each env's block on its own
         #: and every row gets the numbers its env alone gives
         self.row_block: int | None = None
+
+    @property
+    def base(self) -> Any | None:
+        """The residual base policy (None: none). Replacing it (a batch's :class:`mr_env.rollout.PolicyPool` puts
+        a pooled stand-in here) starts every row afresh at the next :meth:`predict`."""
+        return self._base
+
+    @base.setter
+    def base(self, policy: Any | None) -> None:
+        self._base = policy
+        self._composer = None
 
     def normalize(self, obs: np.ndarray) -> np.ndarray:
         """VecNormalize's observation normalisation (none without statistics)."""
@@ -330,6 +341,36 @@ def _shipped_builder(name: str) -> Any:
     return build
 
 
+def residual_base(folder: str | Path) -> str:
+    """The residual base (``"none"``, ``"cascade"``, ``"pid"``) of the agent in ``folder``, from its description."""
+    return str(_meta(folder).get("residual", "none"))
+
+
+def agent_cost(folder: str | Path) -> float:
+    """The agent's rough compute per step for ``mrdamper evaluate --jobs``'s balance (a
+    :attr:`controllers.registry.PolicyEntry.cost`): its MLP at every decision, 1 / action repeat of the steps, and
+    the bookkeeping at every step (its base, pooled with others, is not counted)."""
+    return 2.0 + 6.0 / max(int(_meta(folder).get("action_repeat", 1)), 1)
+
+
+def _meta(folder: str | Path) -> dict[str, Any]:
+    meta_path = Path(folder) / META_FILE
+    try:
+        meta = json.loads(meta_path.read_text())
+    except (OSError, ValueError) as exc:
+        raise ValueError(f"{meta_path}: not an agent description ({exc})") from None
+    if not isinstance(meta, dict):
+        raise ValueError(f"{meta_path}: not an agent description (a JSON object)")
+    return meta
+
+
 # every shipped agent is a policy by name; in the default set where SB3 and torch can be imported
 for _name in shipped_agents():
-    register_policy(_name, _shipped_builder(_name), family="agents", default=rl_available(), description="shipped")
+    register_policy(
+        _name,
+        _shipped_builder(_name),
+        family="agents",
+        default=rl_available(),
+        description="shipped",
+        cost=agent_cost(TRAINED / _name),
+    )

@@ -93,6 +93,12 @@ def env_interface(env: Any) -> EnvInterface:
     )
 
 
+def interface_key(env: Any) -> str:
+    """Everything a controller built from ``env`` may read of it (its :func:`env_interface` and I_max), as a string:
+    equal for envs a controller cannot tell apart."""
+    return repr((env_interface(env), getattr(getattr(env, "unwrapped", env), "current_max", None)))
+
+
 class ObservationPolicy(ABC):
     """Base class: SB3-style ``predict`` over single or batched observations with per-row state.
 
@@ -108,6 +114,10 @@ class ObservationPolicy(ABC):
     state_dim: int = 0
     #: True where the subclass implements :meth:`_predict_one`, a fast path for one observation in floats
     has_fast_path: bool = False
+    #: True where the class's registered builder reads only the env's controller interface and every row is
+    #: computed on its own (the same numbers at any batch size): :func:`controllers.registry.make_policy` then
+    #: gives it a ``pool_key`` and a batch may run several copies as one (:class:`mr_env.rollout.PolicyPool`)
+    poolable: bool = False
 
     def __init__(self, interface: EnvInterface) -> None:
         self.interface = interface

@@ -32,6 +32,8 @@ class InverseOnlyPolicy(ObservationPolicy):
         env: a current-driven env; inverse: the inverse model (or a shipped name / path).
     """
 
+    poolable = True  # built from the env's interface alone; rows computed on their own
+
     def __init__(self, env: Any, inverse: Model | str | Path = "inverse") -> None:
         interface, self.current_max = current_interface(env)
         super().__init__(interface)
@@ -70,6 +72,8 @@ class CurrentPidPolicy(PidPolicy):
     damper as ``k_f G(s)``, ``ki = omega_c / k_f`` puts the integral loop's crossover at ``omega_c`` (rad/s),
     well below G(s)'s 761 rad/s; ``kp = 0.2 / k_f``; no derivative (the measured force is not smooth).
     """
+
+    poolable = True  # built from the env's interface alone; rows computed on their own
 
     def __init__(self, env: Any, gains: PidGains, bias: float) -> None:
         interface, self.current_max = current_interface(env)
@@ -154,7 +158,9 @@ class ClippedOptimalPolicy(ObservationPolicy):
 register_policy(
     "clipped-optimal", ClippedOptimalPolicy.from_env, family="controllers", description="Dyke et al. 1996 on/off law"
 )
-register_policy("inverse", InverseOnlyPolicy.from_env, family="controllers", description="open-loop feedforward")
+register_policy(
+    "inverse", InverseOnlyPolicy.from_env, family="controllers", description="open-loop feedforward", cost=6.0
+)
 register_policy("pid", CurrentPidPolicy.from_env, family="controllers", description="PID on e·sign(ẋ)")
 register_policy(
     "passive-off", lambda env: ConstantCurrentPolicy.from_env(env, 0.0), family="controllers", description="0 A"

@@ -194,6 +194,8 @@ class CascadePolicy(_EsoSmcOnCurrent):
             between 0 and I_max on a command the band cannot tell apart.
     """
 
+    poolable = True  # built from the env's interface alone; rows computed on their own
+
     def __init__(
         self,
         interface: EnvInterface,
@@ -528,7 +530,11 @@ class PaperCascadePolicy(_EsoSmcOnCurrent):
 
 
 register_policy(
-    "cascade", CascadePolicy.from_env, family="controllers", description="ESO-SMC + the model's inverse, coil lag"
+    "cascade",
+    CascadePolicy.from_env,
+    family="controllers",
+    description="ESO-SMC + the model's inverse, coil lag",
+    cost=6.0,
 )
 register_policy(
     "cascade-adaptive",
@@ -536,7 +542,13 @@ register_policy(
     family="controllers",
     default=False,
     description="the cascade with the plant's viscous and yield scales estimated online (recursive least squares)",
+    cost=7.0,
 )
 register_policy(
-    "cascade-paper", PaperCascadePolicy.from_env, family="controllers", default=False, description="as printed"
+    "cascade-paper",
+    PaperCascadePolicy.from_env,
+    family="controllers",
+    default=False,
+    description="as printed",
+    cost=6.0,
 )

@@ -288,31 +288,38 @@ def _base(env: Any) -> Any:
     return env if hasattr(env, "episode") else getattr(env, "unwrapped", env)
 
 
-def model_memory(env: Any, row: int = 0, model: Any = None) -> np.ndarray:
-    """The gated model's coefficients (T, 3) (N) along row ``row``'s motion in the episode the env drew.
+def model_memory(env: Any, row: int | np.ndarray = 0, model: Any = None) -> np.ndarray:
+    """The gated model's coefficients (T, 3) (N) along row ``row``'s motion in the episode the env drew, or
+    (n, T, 3) for an array of rows.
 
     On the Hammerstein plant (``model`` None) they are the plant's own (the episode's ``a0, a1, a2``); for any
     other plant, ``model`` (a :class:`~mr_env.plants.gated.GatedModel`, e.g. the identified one) is run on the
-    episode's motion."""
+    episode's motion, every row of ``row`` in one sweep (each row's numbers are those of a sweep of its own: the
+    model's steps are elementwise per row)."""
     base = _base(env)
     ep = base.episode
     T = base.n_steps
+    rows = np.asarray(row, dtype=int)
     if model is None:
         if not getattr(ep, "has_memory", False):
             raise ValueError(
                 "this env's plant has no current-independent memory (needs plant='hammerstein' with the gated model); "
                 "pass model= to use an identified gated model on the episode's motion"
             )
-        return np.stack([ep.a0[row, :T], ep.a1[row, :T], ep.a2[row, :T]], axis=1)
-    return model.memory(ep.x[row, 1 : T + 1, None], ep.v[row, 1 : T + 1, None])[:, 0, :]
+        return np.stack([ep.a0[rows, :T], ep.a1[rows, :T], ep.a2[rows, :T]], axis=-1)
+    r = rows.reshape(-1)
+    out = model.memory(ep.x[r, 1 : T + 1].T, ep.v[r, 1 : T + 1].T)  # (T, n, 3)
+    return out[:, 0, :] if rows.ndim == 0 else out.transpose(1, 0, 2)
 
 
-def episode_problem(env: Any, row: int = 0, settle: float = DEFAULT_SETTLE, model: Any = None) -> LimitProblem:
+def episode_problem(
+    env: Any, row: int = 0, settle: float = DEFAULT_SETTLE, model: Any = None, memory: np.ndarray | None = None
+) -> LimitProblem:
     """The :class:`LimitProblem` of row ``row`` of the episode the env drew at its last ``reset``.
 
     ``env``: a single env (wrapped or not) or the native vector env, after ``reset``. The Hammerstein plant uses its
     own memory (the limit); the rig needs ``model`` (the model-optimal currents, not a bound there); the linear plant
-    needs nothing."""
+    needs nothing. ``memory`` (T, 3): the row's :func:`model_memory`, if already computed."""
     base = _base(env)
     ep, plant = base.episode, base.plant
     T = base.n_steps
@@ -343,7 +350,7 @@ def episode_problem(env: Any, row: int = 0, settle: float = DEFAULT_SETTLE, mode
         scales = tuple(float(s) for s in ep.scales[row, :2])
     return LimitProblem(
         **common,
-        memory=model_memory(env, row, model),
+        memory=model_memory(env, row, model) if memory is None else memory,
         rho=forward.rho,
         current_scale=forward.scales["current"],
         scales=scales,
@@ -423,9 +430,19 @@ class OraclePolicy:
         if self._actions is None or self._actions.shape != (n, T):
             self._actions = np.zeros((n, T), dtype=np.float32)
         todo: dict[bytes, tuple[Any, LimitProblem, np.ndarray | None, list[int]]] = {}
+        # the model's memory along the motion of every row of an env that needs one (the rig), in one sweep per env
+        swept: dict[tuple[int, int], np.ndarray] = {}
+        need: dict[int, tuple[Any, list[int]]] = {}
         for r in rows:
             e, row = self._rows[int(r)]
-            problem = episode_problem(e, row, self.settle, self._model[id(e)])
+            if self._model[id(e)] is not None:
+                need.setdefault(id(e), (e, []))[1].append(row)
+        for e, env_rows in need.values():
+            memory = model_memory(e, np.array(env_rows), self._model[id(e)])
+            swept.update(zip([(id(e), i) for i in env_rows], memory, strict=True))
+        for r in rows:
+            e, row = self._rows[int(r)]
+            problem = episode_problem(e, row, self.settle, self._model[id(e)], swept.get((id(e), row)))
             key = problem.fingerprint()
             if key in self._cache:  # rows of one deterministic scenario are the same problem: solve it once
                 self._actions[r], self.solutions[int(r)] = self._cache[key]
@@ -474,6 +491,7 @@ register_policy(
     OraclePolicy,
     family="limits",
     bound=True,
+    cost=18.0,  # an L-BFGS-B solve over the whole episode per distinct problem
     description="the limit: the best current sequence with the episode known (non-causal bound; on the rig a "
     "model-optimal replay)",
 )

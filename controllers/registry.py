@@ -41,6 +41,9 @@ class PolicyEntry:
     env_kwargs: dict[str, Any] | None = None
     #: a non-causal bound (reported beside the controllers, never ranked as one)
     bound: bool = False
+    #: rough compute per step relative to a stateless law (1): what ``mrdamper evaluate --jobs`` balances its
+    #: processes by (a scheduling hint, not a measurement)
+    cost: float = 1.0
 
 
 _REGISTRY: dict[str, PolicyEntry] = {}
@@ -55,6 +58,7 @@ def register_policy(
     description: str = "",
     env_kwargs: dict[str, Any] | None = None,
     bound: bool = False,
+    cost: float = 1.0,
 ) -> Any:
     """Register ``build`` (env -> policy, or a class with ``from_env``) under ``name``.
 
@@ -72,8 +76,17 @@ def register_policy(
         old = _REGISTRY.get(name)
         if old is not None and _origin(old.build) != _origin(builder):
             raise ValueError(f"policy {name!r} is already registered (family {old.family}, {_origin(old.build)})")
+        if not (cost > 0):
+            raise ValueError(f"policy {name!r}: cost must be a positive number, got {cost!r}")
         _REGISTRY[name] = PolicyEntry(
-            name, builder, family, bool(default), description, dict(env_kwargs) if env_kwargs else None, bool(bound)
+            name,
+            builder,
+            family,
+            bool(default),
+            description,
+            dict(env_kwargs) if env_kwargs else None,
+            bool(bound),
+            float(cost),
         )
         return obj
 
@@ -106,5 +119,15 @@ def policy_entry(name: str) -> PolicyEntry:
 
 
 def make_policy(name: str, env: Any) -> Any:
-    """The registered policy ``name`` built for ``env`` (a single or vector env of the damper)."""
-    return policy_entry(name).build(env)
+    """The registered policy ``name`` built for ``env`` (a single or vector env of the damper).
+
+    A policy whose class is ``poolable`` (its builder reads the env's controller interface and nothing else, and
+    its rows are computed independently of each other) gets a ``pool_key``: its name and that interface. Two such
+    policies with one key are the same controller, which a batch may run once for both
+    (:class:`mr_env.rollout.PolicyPool`)."""
+    policy = policy_entry(name).build(env)
+    if getattr(type(policy), "poolable", False):
+        from controllers.base import interface_key  # (controllers.base is a layer above the registry)
+
+        policy.pool_key = (name, interface_key(env))
+    return policy

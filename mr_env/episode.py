@@ -137,6 +137,26 @@ WINDOW_ALIGN = 64
 LOOKAHEAD = 2
 
 
+def reset_components(components: Sequence[Any], rngs: Sequence[np.random.Generator]) -> None:
+    """``c.reset(rng)`` for every pair, in order; components of one type with a ``reset_many(components, rngs)``
+    (the same numbers and generator states, in one pass: :meth:`mr_env.signals.references.RandomSteps.reset_many`)
+    are reset together."""
+    if len({id(g) for g in rngs}) < len(rngs) or len({id(c) for c in components}) < len(components):
+        for c, rng in zip(components, rngs, strict=True):  # shared objects: the order of the draws matters
+            c.reset(rng)
+        return
+    kinds: dict[type, list[int]] = {}
+    for j, c in enumerate(components):
+        kinds.setdefault(type(c), []).append(j)
+    for kind, members in kinds.items():
+        many = getattr(kind, "reset_many", None)
+        if many is not None and len(members) > 1:
+            many([components[j] for j in members], [rngs[j] for j in members])
+        else:
+            for j in members:
+                components[j].reset(rngs[j])
+
+
 def _central(f: np.ndarray, a: int, b: int, ts: float, T: int, off: int = 0) -> np.ndarray:
     """Central differences of ``f`` along its last axis at the samples a … b - 1 of a grid of T + 1 samples
     ``ts`` apart, one-sided at the grid's ends: ``np.gradient``'s numbers, bitwise. ``f[..., j - off]``
@@ -429,10 +449,11 @@ class EpisodeSignals:
         sel = self._selector(rows)
         refs, dists, excs = self.components
         noise = np.zeros((rows.size, self.t.size)) if self.force_noise_std else None
+        # every row draws from its own generator: the reference, δ and excitation in that order, then the rest
+        for comps in (refs, dists, excs):
+            reset_components([comps[r] for r in rows], [rngs[r] for r in rows])
         for j, r in enumerate(rows):
             rng = rngs[r]
-            for comp in (refs[r], dists[r], excs[r]):
-                comp.reset(rng)
             if self.variation.is_random or not self.variation.is_identity:
                 self.scales[r] = self.variation.draw(rng)
             if noise is not None:

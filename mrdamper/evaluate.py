@@ -24,9 +24,14 @@ import argparse
 import csv
 import itertools
 import json
+import multiprocessing
+import multiprocessing.connection
+import os
 import sys
+import traceback
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, astuple, dataclass, replace
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -96,6 +101,8 @@ EXCITATIONS = {
 #: independent factors in [0.7, 1.3], drawn per episode (seed s: one perturbed rig), a model mismatch the
 #: identified model was not fitted to
 PLANT_VARIANTS = {"rig-perturbed": ("rig", {"perturbation": 0.3})}
+#: the cost hint of an agent given as an SB3 zip (no description to read: an MLP at every step)
+SB3_ZIP_COST = 8.0
 DEFAULTS = {
     "plants": "hammerstein,rig",
     "references": "sine,reachable",
@@ -176,6 +183,8 @@ def evaluate(
     settle: float,
     progress: bool = True,
     keep: Callable[[Scenario, str], bool] | None = None,
+    jobs: int = 1,
+    pool: bool = True,
 ) -> tuple[list[dict[str, Any]], dict[tuple[str, str], Episode]]:
     """Run every policy on every scenario; returns result rows (mean over seeds, with the spread), scenario by
     scenario, and the traces of the scenarios/policies ``keep`` selects (default all).
@@ -186,9 +195,172 @@ def evaluate(
     policy. The copies run the same episodes, evaluated once (``reset(options={"episode_of": ...})``), and each
     policy is built on and sees only its own copy (:class:`mr_env.rollout.BatchRows`,
     :class:`mr_env.rollout.RowPolicies`): its rows, in its rows' order, are what it was given alone, so every
-    row's numbers are the ones its scenario and policy give alone. Policies that need other env arguments (a
-    preview) run in batches of their own."""
+    row's numbers are the ones its scenario and policy give alone. Copies of one controller (the ``cascade`` and
+    the residual agents' cascade bases) run as one call per step (:class:`mr_env.rollout.PolicyPool`; ``pool=False``
+    calls each on its own, the same figures). Policies that need other env arguments (a preview) run in batches of
+    their own.
+
+    With ``jobs`` > 1 the policies are split into up to ``jobs`` parts (those that share a pool stay together;
+    parts balanced by the registry's :attr:`~controllers.registry.PolicyEntry.cost` hints), each part run as
+    above in a process of its own (forked, on Linux) with its own copy of the envs. A policy's rows do not depend
+    on which policies run beside it, so every figure is the same as with ``jobs=1``; the compute-time column is
+    measured in each policy's own process."""
+    if int(jobs) != jobs or jobs < 1:
+        raise ValueError(f"jobs must be a positive number of processes, got {jobs!r}")
     names = list(policies) + list(agents)
+    parts = _parts(names, agents, int(jobs))
+    bar = tqdm(total=0, desc="evaluate", unit="step", disable=not progress, file=sys.stderr, unit_scale=True)
+    postfix: dict[int, str] = {}
+
+    def report(part: int, kind: str, value: Any) -> None:
+        if kind == "total":
+            bar.total += value
+            bar.refresh()
+        elif kind == "steps":
+            bar.update(value)
+        else:
+            postfix[part] = value
+            bar.set_postfix_str("; ".join(postfix[k] for k in sorted(postfix)))
+
+    run = _Run(scenarios, agents, seeds, duration, settle, keep, pool)
+    try:
+        if len(parts) == 1:
+            rows, traces = _evaluate_part(run, names, partial(report, 0))
+        else:
+            rows, traces = _evaluate_parts(run, parts, report)
+    finally:
+        bar.close()
+    results = [rows[(i, name)] for i in range(len(scenarios)) for name in names]
+    order = [(sc.name, name) for sc in scenarios for name in names]
+    traces = {key: traces[key] for key in order if key in traces}
+    return results, traces
+
+
+def _pool_of(name: str, agents: dict[str, Any]) -> str | None:
+    """The pool a policy joins in a batch (:class:`mr_env.rollout.PolicyPool`): a poolable controller's own name,
+    an agent's residual base; None for none."""
+    from agents.policy import TRAINED, residual_base
+
+    agent = agents.get(name)
+    if agent is not None:
+        base = residual_base(agent.path) if isinstance(agent, AgentFolder) else "none"
+    elif (TRAINED / name).is_dir() and policy_entry(name).family == "agents":
+        base = residual_base(TRAINED / name)
+    else:
+        owner = getattr(policy_entry(name).build, "__self__", None)  # a class registered by its from_env
+        return name if isinstance(owner, type) and getattr(owner, "poolable", False) else None
+    return None if base == "none" else base
+
+
+def _cost(name: str, agents: dict[str, Any]) -> float:
+    from agents.policy import agent_cost
+
+    agent = agents.get(name)
+    if agent is None:
+        return policy_entry(name).cost
+    return agent_cost(agent.path) if isinstance(agent, AgentFolder) else SB3_ZIP_COST
+
+
+def _parts(names: list[str], agents: dict[str, Any], jobs: int) -> list[list[str]]:
+    """``names`` split into at most ``jobs`` parts: policies that share a pool together, the parts balanced by
+    their cost hints (longest first, each to the lightest part), each part in the order of ``names``."""
+    if jobs <= 1 or len(names) <= 1:
+        return [names]
+    units: dict[Any, list[str]] = {}
+    for name in names:
+        key = _pool_of(name, agents)
+        units.setdefault(("pool", key) if key is not None else ("alone", name), []).append(name)
+    cost = {name: _cost(name, agents) for name in names}
+    loads, parts = [0.0] * min(jobs, len(units)), [[] for _ in range(min(jobs, len(units)))]
+    for unit in sorted(units.values(), key=lambda u: -sum(cost[n] for n in u)):
+        j = int(np.argmin(loads))
+        loads[j] += sum(cost[n] for n in unit)
+        parts[j] += unit
+    rank = {name: i for i, name in enumerate(names)}
+    return [sorted(p, key=rank.__getitem__) for p in parts if p]
+
+
+@dataclass(frozen=True)
+class _Run:
+    """What every part of one :func:`evaluate` shares."""
+
+    scenarios: Sequence[Scenario]
+    agents: dict[str, Any]
+    seeds: int
+    duration: float
+    settle: float
+    keep: Callable[[Scenario, str], bool] | None
+    pool: bool
+
+
+Results = tuple[dict[tuple[int, str], dict[str, Any]], dict[tuple[str, str], Episode]]
+
+
+def _evaluate_parts(run: _Run, parts: list[list[str]], report: Callable[[int, str, Any], None]) -> Results:
+    """Each part in a forked process (:func:`_evaluate_part`), its progress relayed to ``report``."""
+    ctx = multiprocessing.get_context("fork")
+    conns, procs = [], []
+    rows: dict[tuple[int, str], dict[str, Any]] = {}
+    traces: dict[tuple[str, str], Episode] = {}
+    try:
+        for j, part in enumerate(parts):
+            reader, writer = ctx.Pipe(duplex=False)
+            mine = replace(run, agents={k: v for k, v in run.agents.items() if k in part})
+            proc = ctx.Process(target=_part_process, args=(writer, mine, part), name=f"mrdamper-evaluate-{j}")
+            proc.start()
+            writer.close()
+            conns.append(reader)
+            procs.append(proc)
+        pending = {id(c): (j, c) for j, c in enumerate(conns)}
+        while pending:
+            for conn in multiprocessing.connection.wait([c for _, c in pending.values()]):
+                j = next(k for k, c in pending.values() if c is conn)
+                try:
+                    kind, value = conn.recv()
+                except EOFError:
+                    procs[j].join()
+                    raise RuntimeError(
+                        f"evaluation process {j} ({', '.join(parts[j])}) ended without its results "
+                        f"(exit code {procs[j].exitcode})"
+                    ) from None
+                if kind == "done":
+                    rows.update(value[0])
+                    traces.update(value[1])
+                    del pending[id(conn)]
+                elif kind == "error":
+                    raise RuntimeError(f"evaluation process {j} ({', '.join(parts[j])}) failed:\n{value}")
+                else:
+                    report(j, kind, value)
+    finally:
+        for proc in procs:
+            if proc.is_alive():
+                proc.terminate()
+            proc.join()
+        for conn in conns:
+            conn.close()
+    return rows, traces
+
+
+def _part_process(writer: Any, run: _Run, names: list[str]) -> None:
+    """One part of :func:`_evaluate_parts` in its process: results or the error sent back through ``writer``."""
+    try:
+        torch = sys.modules.get("torch")
+        if torch is not None:  # no intra-op threads in a forked child (and the CPUs are the parts')
+            torch.set_num_threads(1)
+        with threadpool_limits(1, user_api="blas"):
+            out = _evaluate_part(run, names, lambda kind, value: writer.send((kind, value)))
+        writer.send(("done", out))
+    except BaseException:  # noqa: BLE001 (everything reaches the parent, which raises it)
+        writer.send(("error", traceback.format_exc()))
+    finally:
+        writer.close()
+
+
+def _evaluate_part(run: _Run, names: list[str], report: Callable[[str, Any], None]) -> Results:
+    """:func:`evaluate` of the policies ``names`` in this process: rows keyed (scenario index, policy) and traces
+    keyed (scenario name, policy). ``report("total", steps)`` once, then ``report("steps", k)`` and
+    ``report("postfix", text)`` as it goes."""
+    scenarios, agents, seeds, duration, settle = run.scenarios, run.agents, run.seeds, run.duration, run.settle
     venvs: list[Any] = []
 
     def make_batches(extra: dict[str, Any], copies: int) -> list[tuple[list[int], VectorEnvBatch]]:
@@ -228,48 +400,45 @@ def evaluate(
     for name in names:
         by_extra.setdefault(repr(sorted(extra_of(name).items())), []).append(name)
     runs = [(group, make_batches(extra_of(group[0]), len(group))) for group in by_extra.values()]
-    steps = sum(batch.n_steps for _, batches in runs for _, batch in batches)
-    bar = tqdm(total=steps, desc="evaluate", unit="step", disable=not progress, file=sys.stderr, unit_scale=True)
+    report("total", sum(batch.n_steps for _, batches in runs for _, batch in batches))
     rows: dict[tuple[int, str], dict[str, Any]] = {}
     traces: dict[tuple[str, str], Episode] = {}
-    for group, batches in runs:
-        for members, batch in batches:
-            bar.set_postfix_str(f"{len(group)} policies on {len(members)} scenario(s)")
-            built = []
-            for c, name in enumerate(group):
-                view = BatchRows(batch, batch.rows_of_copy(c))
-                agent = agents.get(name)
-                if agent is None:
-                    policy = make_policy(name, view)
-                else:
-                    policy = agent.load_for(view) if hasattr(agent, "load_for") else agent
-                if hasattr(policy, "row_block"):  # each scenario's rows inferred on their own, as alone
-                    policy.row_block = seeds
-                built.append((policy, view.rows))
-            mux = RowPolicies(built)
-            ep = run_policy(batch, mux, progress=bar.update)
-            for (policy, own), name, spent in zip(built, group, mux.spent, strict=True):
-                mine = episode_rows(ep, own, spent / (batch.n_steps * own.size) * 1e6)
-                for i, sc_ep in zip(members, split_episode(mine, [seeds] * len(members)), strict=True):
-                    sc = scenarios[i]
-                    per_seed = episode_metrics(sc_ep, settle, batch.current_max)
-                    row: dict[str, Any] = {"scenario": sc.name, **asdict(sc), "policy": name, "seeds": seeds}
-                    if getattr(policy, "row_is_bound", None) is not None:  # the limit: never ranked as a controller
-                        row["bound"] = "bound" if policy.row_is_bound[members.index(i) * seeds] else "model replay"
-                    for key in METRICS:
-                        vals = np.array([r[key] for r in per_seed])
-                        row[key] = float(np.mean(vals))
-                        row[key + "_std"] = float(np.std(vals))
-                    rows[(i, name)] = row
-                    if keep is None or keep(sc, name):
-                        traces[(sc.name, name)] = sc_ep
-    bar.close()
-    for venv in venvs:
-        venv.close()
-    results = [rows[(i, name)] for i in range(len(scenarios)) for name in names]
-    order = [(sc.name, name) for sc in scenarios for name in names]
-    traces = {key: traces[key] for key in order if key in traces}
-    return results, traces
+    try:
+        for group, batches in runs:
+            for members, batch in batches:
+                report("postfix", f"{len(group)} policies on {len(members)} scenario(s)")
+                built = []
+                for c, name in enumerate(group):
+                    view = BatchRows(batch, batch.rows_of_copy(c))
+                    agent = agents.get(name)
+                    if agent is None:
+                        policy = make_policy(name, view)
+                    else:
+                        policy = agent.load_for(view) if hasattr(agent, "load_for") else agent
+                    if hasattr(policy, "row_block"):  # each scenario's rows inferred on their own, as alone
+                        policy.row_block = seeds
+                    built.append((policy, view.rows))
+                mux = RowPolicies(built, pool=run.pool)
+                ep = run_policy(batch, mux, progress=partial(report, "steps"))
+                for (policy, own), name, spent in zip(built, group, mux.spent, strict=True):
+                    mine = episode_rows(ep, own, spent / (batch.n_steps * own.size) * 1e6)
+                    for i, sc_ep in zip(members, split_episode(mine, [seeds] * len(members)), strict=True):
+                        sc = scenarios[i]
+                        per_seed = episode_metrics(sc_ep, settle, batch.current_max)
+                        row: dict[str, Any] = {"scenario": sc.name, **asdict(sc), "policy": name, "seeds": seeds}
+                        if getattr(policy, "row_is_bound", None) is not None:  # the limit: never ranked as a controller
+                            row["bound"] = "bound" if policy.row_is_bound[members.index(i) * seeds] else "model replay"
+                        for key in METRICS:
+                            vals = np.array([r[key] for r in per_seed])
+                            row[key] = float(np.mean(vals))
+                            row[key + "_std"] = float(np.std(vals))
+                        rows[(i, name)] = row
+                        if run.keep is None or run.keep(sc, name):
+                            traces[(sc.name, name)] = sc_ep
+    finally:
+        for venv in venvs:
+            venv.close()
+    return rows, traces
 
 
 # ---- output --------------------------------------------------------------------------------------
@@ -322,18 +491,45 @@ def write_outputs(results: Sequence[dict[str, Any]], meta: dict[str, Any], direc
     return [md, csv_path, js]
 
 
-def plot(traces: dict[tuple[str, str], Episode], directory: Path, settle: float) -> list[Path]:
-    """Per scenario: tracking (reference and every policy's force, seed 0) and error; force–velocity loops."""
+def plot(traces: dict[tuple[str, str], Episode], directory: Path, settle: float, jobs: int = 1) -> list[Path]:
+    """Per scenario: tracking (reference and every policy's force, seed 0) and error; force–velocity loops. With
+    ``jobs`` > 1 the scenarios are drawn in that many forked processes (the same files)."""
+    directory.mkdir(parents=True, exist_ok=True)
+    scenarios = list(dict.fromkeys(s for s, _ in traces))
+    chunks = [scenarios[j :: int(jobs)] for j in range(min(int(jobs), len(scenarios)))]
+    if len(chunks) > 1 and "fork" in multiprocessing.get_all_start_methods():
+        ctx = multiprocessing.get_context("fork")  # the traces are the children's without a copy
+        procs = [ctx.Process(target=_plot_scenarios, args=(traces, chunk, directory, settle)) for chunk in chunks]
+        for proc in procs:
+            proc.start()
+        for proc in procs:
+            proc.join()
+        failed = [proc.exitcode for proc in procs if proc.exitcode != 0]
+        if failed:
+            raise RuntimeError(f"plotting failed in {len(failed)} process(es) (exit codes {failed}; traceback above)")
+        return [p for sc in scenarios for p in _plot_paths(directory, sc)]
+    return _plot_scenarios(traces, scenarios, directory, settle)
+
+
+def _plot_paths(directory: Path, scenario: str) -> list[Path]:
+    slug = scenario.replace("/", "_")
+    return [directory / f"tracking_{slug}.png", directory / f"force_velocity_{slug}.png"]
+
+
+def _plot_scenarios(
+    traces: dict[tuple[str, str], Episode], scenarios: list[str], directory: Path, settle: float
+) -> list[Path]:
+    """:func:`plot` of the scenarios ``scenarios``, in this process."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    directory.mkdir(parents=True, exist_ok=True)
     paths = []
-    for scenario in dict.fromkeys(s for s, _ in traces):
+    for scenario in scenarios:
         eps = {p: e for (s, p), e in traces.items() if s == scenario}
         first = next(iter(eps.values()))
+        tracking, loops = _plot_paths(directory, scenario)
         fig, (ax_f, ax_e) = plt.subplots(2, 1, figsize=(10, 6.5), sharex=True, height_ratios=(2, 1))
         ax_f.plot(first.t, first.reference_raw[:, 0] / 1e3, color="0.7", lw=1, label="F* raw")
         ax_f.plot(first.t, first.reference[:, 0] / 1e3, color="k", lw=1.5, label="F* feasible")
@@ -347,9 +543,7 @@ def plot(traces: dict[tuple[str, str], Episode], directory: Path, settle: float)
         ax_f.set_title(scenario)
         ax_f.legend(fontsize=8, ncol=4, loc="upper right")
         fig.tight_layout()
-        slug = scenario.replace("/", "_")
-        paths.append(directory / f"tracking_{slug}.png")
-        fig.savefig(paths[-1], dpi=110)
+        fig.savefig(tracking, dpi=110)
         plt.close(fig)
         fig, ax = plt.subplots(figsize=(6.5, 5))
         m = first.t >= settle
@@ -361,9 +555,9 @@ def plot(traces: dict[tuple[str, str], Episode], directory: Path, settle: float)
         ax.set_title(f"force–velocity: {scenario}", fontsize=9)
         ax.legend(fontsize=8)
         fig.tight_layout()
-        paths.append(directory / f"force_velocity_{slug}.png")
-        fig.savefig(paths[-1], dpi=110)
+        fig.savefig(loops, dpi=110)
         plt.close(fig)
+        paths += [tracking, loops]
     return paths
 
 
@@ -433,6 +627,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=Path, default=Path("results/evaluate"), help="output folder")
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.add_argument(
+        "--jobs",
+        type=int,
+        default=default_jobs(),
+        help="processes to split the policies across (same figures at any number; default: the CPUs, "
+        f"here {default_jobs()}; 1: all in this process)",
+    )
+
+
+def default_jobs() -> int:
+    """The CPUs this process may use (1 where processes cannot be forked)."""
+    if "fork" not in multiprocessing.get_all_start_methods():
+        return 1
+    return max(len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1), 1)
 
 
 def scenarios_from(args: argparse.Namespace) -> list[Scenario]:
@@ -443,6 +651,8 @@ def scenarios_from(args: argparse.Namespace) -> list[Scenario]:
 def run(args: argparse.Namespace) -> int:
     if args.seeds < 1:
         raise SystemExit("--seeds must be at least 1")
+    if args.jobs < 1:
+        raise SystemExit("--jobs must be at least 1")
     if not (0 <= args.settle < args.duration):
         raise SystemExit(f"--settle must lie in [0, duration = {args.duration}) s")
     try:
@@ -453,7 +663,7 @@ def run(args: argparse.Namespace) -> int:
     # the policies' and the envs' matrix products are small: BLAS threads only add contention
     with threadpool_limits(1, user_api="blas"):
         results, traces = evaluate(
-            scenarios, args.policies, agents, args.seeds, args.duration, args.settle, not args.quiet
+            scenarios, args.policies, agents, args.seeds, args.duration, args.settle, not args.quiet, jobs=args.jobs
         )
     meta = {
         "command": "mrdamper " + " ".join(sys.argv[1:]) if sys.argv[1:2] == ["evaluate"] else "mrdamper evaluate",
@@ -465,6 +675,6 @@ def run(args: argparse.Namespace) -> int:
     print(format_tables(results, markdown=False))
     paths = write_outputs(results, meta, args.out)
     if not args.no_plots:
-        paths += plot(traces, args.out, args.settle)
+        paths += plot(traces, args.out, args.settle, jobs=args.jobs)
     print("\nwrote " + ", ".join(str(p) for p in paths))
     return 0

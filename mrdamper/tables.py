@@ -396,3 +396,17 @@ def _rl_throughput(data: dict[str, Any]) -> Rows:
         )  # fmt: skip
     header = ["algorithm", "ours (steps/s)", "Pendulum-v1 (steps/s)", "ratio (per run)", "in the env (Pendulum)"]
     return [*header, "goal"], rows
+
+
+@register_table("evaluate-speed", "docs/results/evaluate_speed.json", align="lrrrl")
+def _evaluate_speed(data: dict[str, Any]) -> Rows:
+    """``mrdamper evaluate``'s defaults by how they are run (one after the other, same machine), and the CLI."""
+    rows = [
+        [c["configuration"], f"{c['wall_s']:.1f}", f"{c['cpu_s']:.1f}", f"{c['ratio']:.2f}", ""]
+        for c in data["configurations"]
+    ]
+    if "cli_wall_s" in data:
+        cli = f"{data['cli_wall_s']:.1f}"
+        rows.append(["`mrdamper evaluate` (CLI: imports, tables, plots)", cli, "", "", "≤ 60 s"])
+    rows.append(["same figures in every configuration (bitwise)", "yes" if data["same_figures"] else "NO", "", "", ""])
+    return ["how it runs", "wall (s)", "CPU (s)", "× first", "target"], rows

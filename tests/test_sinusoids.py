@@ -161,3 +161,29 @@ def test_random_steps_other_generators_draw_one_by_one():
 def test_signals_version_is_recorded():
     mr_env = importlib.import_module("mr_env")
     assert mr_env.SIGNALS_VERSION == 2
+
+
+@pytest.mark.parametrize(
+    "kwargs", [{}, {"ramp_probability": 0.0}, {"ramp_probability": 1.0}, {"horizon": 0.01}, {"hold_range": (0.01, 2.0)}]
+)
+def test_random_steps_reset_together_is_each_reset_alone(kwargs):
+    """Many RandomSteps reset in one pass (the env's rows) get the breakpoints and generator states of their own
+    resets, bitwise; other generators among them reset one by one."""
+    seeds = list(range(30))
+    together = [RandomSteps(**kwargs) for _ in seeds]
+    alone = [RandomSteps(**kwargs) for _ in seeds]
+    rngs = [np.random.default_rng(s) if s % 7 else np.random.Generator(np.random.MT19937(s)) for s in seeds]
+    own = [np.random.default_rng(s) if s % 7 else np.random.Generator(np.random.MT19937(s)) for s in seeds]
+    RandomSteps.reset_many(together, rngs)
+    for a, b, rng, ref in zip(together, alone, rngs, own, strict=True):
+        b.reset(ref)
+        for key in ("_starts", "_y0", "_slopes", "_durations"):
+            np.testing.assert_array_equal(getattr(a, key), getattr(b, key))
+        np.testing.assert_array_equal(rng.random(8), ref.random(8))  # the generators left where alone leaves them
+    shared = RandomSteps(**kwargs)  # one object given twice: reset in order, like one by one
+    twice, ref = np.random.default_rng(1), np.random.default_rng(1)
+    RandomSteps.reset_many([shared, shared], [twice, np.random.default_rng(2)])
+    b = RandomSteps(**kwargs)
+    b.reset(ref)
+    b.reset(np.random.default_rng(2))
+    np.testing.assert_array_equal(shared._starts, b._starts)

@@ -342,7 +342,7 @@ class RandomSteps(Signal):
         # With PCG64 (a double is one 64-bit step of the generator) the bound on the count is drawn in bulk and
         # the generator is then set to where the draws one by one leave it: the same breakpoints and the same
         # generator state, bitwise (tested).
-        bound = 2 + 4 * (math.ceil(self.horizon / self.hold_range[0]) + 1)  # each pass holds >= hold_range[0]
+        bound = self._bound()
         bits = rng.bit_generator
         if type(bits) is not np.random.PCG64 or bound > self._BULK:
             self._draw(rng.random)
@@ -352,6 +352,86 @@ class RandomSteps(Signal):
         self._draw(doubles.__next__)
         bits.state = saved
         bits.advance(bound - operator.length_hint(doubles))
+
+    def _key(self) -> tuple:
+        return (self.level_range, self.hold_range, self.ramp_range, self.ramp_probability, self.horizon)
+
+    @classmethod
+    def reset_many(cls, steps: Sequence[RandomSteps], rngs: Sequence[np.random.Generator]) -> None:
+        """``s.reset(rng)`` for every pair, bitwise: the breakpoints of all of them drawn in one pass.
+
+        Where several share their parameters and draw from PCG64 generators, each generator's bound on the count
+        of doubles is drawn in bulk (as :meth:`reset` does) and the breakpoints of all of them are made side by
+        side, one breakpoint per row per pass, with the same arithmetic as :meth:`_draw` (elementwise, IEEE
+        doubles: the same numbers); each generator is then set to where its own draws leave it. The rest (other
+        generators, an object given twice) reset one by one."""
+        if len({id(s) for s in steps}) < len(steps) or len({id(g) for g in rngs}) < len(rngs):
+            for step, rng in zip(steps, rngs, strict=True):  # shared objects: the order of the draws matters
+                step.reset(rng)
+            return
+        groups: dict[tuple, list[int]] = {}
+        for j, (step, rng) in enumerate(zip(steps, rngs, strict=True)):
+            if type(rng.bit_generator) is np.random.PCG64 and step._bound() <= cls._BULK:
+                groups.setdefault(step._key(), []).append(j)
+            else:
+                step.reset(rng)
+        for members in groups.values():
+            if len(members) == 1:
+                steps[members[0]].reset(rngs[members[0]])
+            else:
+                cls._draw_many([steps[j] for j in members], [rngs[j] for j in members])
+
+    def _bound(self) -> int:
+        """The most doubles one episode's breakpoints take: each pass holds at least ``hold_range[0]``."""
+        return 2 + 4 * (math.ceil(self.horizon / self.hold_range[0]) + 1)
+
+    @staticmethod
+    def _draw_many(steps: list[RandomSteps], rngs: list[np.random.Generator]) -> None:
+        """:meth:`_draw` of several of one parameter set from PCG64 generators, row by row in lockstep."""
+        first = steps[0]
+        m, bound = len(steps), first._bound()
+        saved = [rng.bit_generator.state for rng in rngs]
+        doubles = np.empty((m, bound))
+        for j, rng in enumerate(rngs):
+            doubles[j] = rng.random(bound)
+        (l0, l1), (h0, h1), (r0, r1) = first.level_range, first.hold_range, first.ramp_range
+        lspan, hspan, rspan = l1 - l0, h1 - h0, r1 - r0  # as uniform(a, b) = a + (b - a) random()
+        prob, horizon = first.ramp_probability, first.horizon
+        pos = np.zeros(m, dtype=np.intp)
+
+        def take(rows: np.ndarray) -> np.ndarray:
+            out = doubles[rows, pos[rows]]
+            pos[rows] += 1
+            return out
+
+        every = np.arange(m)
+        starts, y0, slopes, durations = (np.zeros((m, bound)) for _ in range(4))
+        y0[:, 0] = l0 + lspan * take(every)
+        t = h0 + hspan * take(every)
+        count = np.ones(m, dtype=np.intp)
+        rows = every[t < horizon]
+        while rows.size:
+            k = count[rows]
+            target = l0 + lspan * take(rows)
+            last = k - 1
+            prev_end = y0[rows, last] + slopes[rows, last] * durations[rows, last]
+            ramp = take(rows) < prob
+            ramping = rows[ramp]
+            d = r0 + rspan * take(ramping)
+            starts[rows, k] = t[rows]
+            y0[rows, k] = np.where(ramp, prev_end, target)
+            slopes[ramping, k[ramp]] = (target[ramp] - prev_end[ramp]) / d
+            durations[ramping, k[ramp]] = d
+            t[ramping] += d
+            t[rows] += h0 + hspan * take(rows)
+            count[rows] += 1
+            rows = rows[t[rows] < horizon]
+        for j, (step, rng) in enumerate(zip(steps, rngs, strict=True)):
+            c = count[j]
+            step._starts, step._y0 = starts[j, :c].copy(), y0[j, :c].copy()
+            step._slopes, step._durations = slopes[j, :c].copy(), durations[j, :c].copy()
+            rng.bit_generator.state = saved[j]
+            rng.bit_generator.advance(int(pos[j]))
 
     def _draw(self, next_double: Callable[[], float]) -> None:
         """The breakpoints from the doubles ``next_double()`` gives in order, as ``Generator.uniform`` and
@@ -460,6 +540,11 @@ class ReachableReference:
 
     def reset(self, rng: np.random.Generator) -> None:
         self.profile.reset(rng)
+
+    @staticmethod
+    def reset_many(refs: Sequence[ReachableReference], rngs: Sequence[np.random.Generator]) -> None:
+        """``r.reset(rng)`` for every pair (:meth:`RandomSteps.reset_many`, bitwise)."""
+        RandomSteps.reset_many([r.profile for r in refs], rngs)
 
     def current(self, t: np.ndarray, current_max: float) -> np.ndarray:
         """The hidden current profile (A) at times ``t`` (s)."""
