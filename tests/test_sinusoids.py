@@ -166,9 +166,10 @@ def test_signals_version_is_recorded():
 @pytest.mark.parametrize(
     "kwargs", [{}, {"ramp_probability": 0.0}, {"ramp_probability": 1.0}, {"horizon": 0.01}, {"hold_range": (0.01, 2.0)}]
 )
-def test_random_steps_reset_together_is_each_reset_alone(kwargs):
-    """Many RandomSteps reset in one pass (the env's rows) get the breakpoints and generator states of their own
-    resets, bitwise; other generators among them reset one by one."""
+def test_random_steps_reset_together_is_each_reset_alone(kwargs, monkeypatch):
+    """Many RandomSteps reset in one pass (the env's rows, in chunks of rows) get the breakpoints and generator
+    states of their own resets, bitwise; other generators among them reset one by one."""
+    monkeypatch.setattr(RandomSteps, "_ROWS", 7)  # several chunks
     seeds = list(range(30))
     together = [RandomSteps(**kwargs) for _ in seeds]
     alone = [RandomSteps(**kwargs) for _ in seeds]

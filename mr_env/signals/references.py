@@ -336,6 +336,8 @@ class RandomSteps(Signal):
 
     #: The most doubles :meth:`reset` draws in bulk (else it draws them one by one).
     _BULK = 4096
+    #: Rows :meth:`reset_many` draws side by side at once.
+    _ROWS = 128
 
     def reset(self, rng: np.random.Generator) -> None:
         # An episode's breakpoints take a data-dependent count of draws, which one by one cost a Python call each.
@@ -378,8 +380,10 @@ class RandomSteps(Signal):
         for members in groups.values():
             if len(members) == 1:
                 steps[members[0]].reset(rngs[members[0]])
-            else:
-                cls._draw_many([steps[j] for j in members], [rngs[j] for j in members])
+                continue
+            for a in range(0, len(members), cls._ROWS):  # a bounded allocation: (rows, bound) doubles per chunk
+                chunk = members[a : a + cls._ROWS]
+                cls._draw_many([steps[j] for j in chunk], [rngs[j] for j in chunk])
 
     def _bound(self) -> int:
         """The most doubles one episode's breakpoints take: each pass holds at least ``hold_range[0]``."""
