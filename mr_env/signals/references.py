@@ -300,7 +300,10 @@ class RandomMultisine(Multisine):
         lo, hi = np.log(self.frequency_range)
         f = np.exp(rng.uniform(lo, hi, self.n_components))
         a = rng.dirichlet(np.ones(self.n_components)) * rng.uniform(*self.amplitude_range)
-        self._set_components(a, f, rng.uniform(0.0, 2.0 * np.pi, self.n_components))
+        # valid by construction (finite, f > 0: the ranges were checked): set without _set_components' checks,
+        # a cost per row at every reset of a vector env
+        self.amplitudes, self.frequencies = a, f
+        self.phases = rng.uniform(0.0, 2.0 * np.pi, self.n_components)
         self.offset = float(rng.uniform(*self.offset_range))
 
 
