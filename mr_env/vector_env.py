@@ -74,6 +74,8 @@ class MRDamperForceTrackingVectorEnv(PlantActionMap, VectorEnv):
         self._lo, self._hi = float(self.plant.action_low), float(self.plant.action_high)
         self._series = self.episode.views  # the episode's series, valid as far as the steps need
         self._slack = 0  # steps before a row needs its episode's next window (see _reset_rows)
+        self._ready = False  # every row reset at least once
+        self._aligned = True  # every row at the same sample (set by _reset_rows)
 
     # ---- Gymnasium API ---------------------------------------------------------------------------
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None):
@@ -114,6 +116,8 @@ class MRDamperForceTrackingVectorEnv(PlantActionMap, VectorEnv):
         self._u[rows] = 0.5 * (self._hi + self._lo)
         self._autoreset[rows] = False
         self._at = self._index(self._k)
+        self._ready = bool(self._k.min() >= 0)
+        self._aligned = bool(np.all(self._k == self._k[0]))  # until a reset of some rows only
         self._update_slack()
 
     def _update_slack(self) -> None:
@@ -123,7 +127,7 @@ class MRDamperForceTrackingVectorEnv(PlantActionMap, VectorEnv):
 
     def step(self, actions: np.ndarray):
         n = self.num_envs
-        if np.any(self._k < 0):
+        if not self._ready:
             raise RuntimeError("call reset() before step()")
         a = np.asarray(actions, dtype=float)
         if a.shape not in ((n, 1), (n,)):
@@ -131,11 +135,10 @@ class MRDamperForceTrackingVectorEnv(PlantActionMap, VectorEnv):
                 f"actions must have shape ({n}, 1) (normalised values in [-1, 1]), got {np.shape(actions)}"
             )
         a = a.reshape(n)
-        bad = ~np.isfinite(a)
-        if bad.any():
+        if not np.isfinite(a).all():
             raise ValueError(
                 "actions must be finite (normalised values in [-1, 1]); "
-                f"NaN/inf in rows {np.flatnonzero(bad)[:10].tolist()}"
+                f"NaN/inf in rows {np.flatnonzero(~np.isfinite(a))[:10].tolist()}"
             )
         a = np.minimum(np.maximum(a, -1.0), 1.0)  # (np.clip is slower on these sizes)
         lo, hi = self._lo, self._hi
@@ -144,8 +147,13 @@ class MRDamperForceTrackingVectorEnv(PlantActionMap, VectorEnv):
         if self._slack < 0:  # some row's next samples: evaluate its episode's next window
             ep.advance(self._k)
             self._update_slack()
-        k = np.minimum(self._k, self.n_steps - 1)  # an autoresetting row (k = n_steps) must not index past the grid
-        i0, i1 = self._index(k), self._index(k + 1)
+        if self._aligned:  # every row at one sample: plain columns, no per-row index arrays
+            k0 = min(int(self._k[0]), self.n_steps - 1)  # an autoresetting row (k = n_steps) must stay on the grid
+            k = np.full(n, k0)
+            i0, i1 = (slice(None), k0), (slice(None), k0 + 1)
+        else:
+            k = np.minimum(self._k, self.n_steps - 1)
+            i0, i1 = self._index(k), self._index(k + 1)
         if ep.has_memory:  # the plant's memory is run ahead of the steps: the step reads its coefficients
             force = self.plant.step_memory(u, s["delta"][i0], s["a0"][i0], s["a1"][i0], s["a2"][i0])
         else:
