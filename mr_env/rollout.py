@@ -287,9 +287,8 @@ class PolicyPool:
         self.bounds = np.cumsum([0, *(p.size for p in self.parts)])
         self.spent = 0.0  # s
         self._state: Any = None
-        self._obs: np.ndarray | None = None
-        self._start = np.ones(self.rows.size, dtype=bool)
-        self._action = np.zeros((self.rows.size, 1), dtype=np.float32)
+        self._obs: np.ndarray | None = None  # None until the first step
+        self._start = self._action = np.zeros(0)
         self._served = np.zeros(len(self.parts), dtype=bool)
 
     def step(self, observation: np.ndarray, episode_start: np.ndarray) -> None:
@@ -335,7 +334,6 @@ class PoolMember:
 
     def __init__(self, pool: PolicyPool, j: int) -> None:
         self.pool, self.j = pool, int(j)
-        self.pool_key = getattr(pool.policy, "pool_key", None)
 
     def predict(
         self, observation: Any, state: Any = None, episode_start: Any = None, deterministic: bool = True
@@ -376,8 +374,8 @@ class RowPolicies:
         for j, (policy, _) in enumerate(self.policies):
             base = getattr(policy, "base", None)
             for part, is_base in ((policy, False), (base, True)):
-                key = getattr(part, "pool_key", None) if part is not None else None
-                if key is not None and not isinstance(part, PoolMember):
+                key = getattr(part, "pool_key", None)  # (a PoolMember has none: already pooled)
+                if key is not None:
                     holders.setdefault(key, []).append((j, is_base, part))
         for members in holders.values():
             if len(members) < 2:

@@ -311,10 +311,10 @@ def _evaluate_parts(run: _Run, parts: list[list[str]], report: Callable[[int, st
             writer.close()
             conns.append(reader)
             procs.append(proc)
-        pending = {id(c): (j, c) for j, c in enumerate(conns)}
+        pending = dict(enumerate(conns))  # part -> its connection, until its results arrive
         while pending:
-            for conn in multiprocessing.connection.wait([c for _, c in pending.values()]):
-                j = next(k for k, c in pending.values() if c is conn)
+            for conn in multiprocessing.connection.wait(list(pending.values())):
+                j = conns.index(conn)
                 try:
                     kind, value = conn.recv()
                 except EOFError:
@@ -326,7 +326,7 @@ def _evaluate_parts(run: _Run, parts: list[list[str]], report: Callable[[int, st
                 if kind == "done":
                     rows.update(value[0])
                     traces.update(value[1])
-                    del pending[id(conn)]
+                    del pending[j]
                 elif kind == "error":
                     raise RuntimeError(f"evaluation process {j} ({', '.join(parts[j])}) failed:\n{value}")
                 else:
