@@ -366,6 +366,7 @@ def _meta(folder: str | Path) -> dict[str, Any]:
 
 # every shipped agent is a policy by name; in the default set where SB3 and torch can be imported
 for _name in shipped_agents():
+    _base = residual_base(TRAINED / _name)
     register_policy(
         _name,
         _shipped_builder(_name),
@@ -373,4 +374,5 @@ for _name in shipped_agents():
         default=rl_available(),
         description="shipped",
         cost=agent_cost(TRAINED / _name),
+        pool=None if _base == "none" else _base,  # its residual base pools with that controller
     )

@@ -44,6 +44,10 @@ class PolicyEntry:
     #: rough compute per step relative to a stateless law (1): what ``mrdamper evaluate --jobs`` balances its
     #: processes by (a scheduling hint, not a measurement)
     cost: float = 1.0
+    #: the controller pool the policy joins in a batch (:class:`mr_env.rollout.PolicyPool`), or None: its own name
+    #: where its class is ``poolable``, a residual agent's base (``"cascade"``); ``mrdamper evaluate --jobs`` keeps
+    #: the policies of one pool in one process
+    pool: str | None = None
 
 
 _REGISTRY: dict[str, PolicyEntry] = {}
@@ -59,6 +63,7 @@ def register_policy(
     env_kwargs: dict[str, Any] | None = None,
     bound: bool = False,
     cost: float = 1.0,
+    pool: str | None = None,
 ) -> Any:
     """Register ``build`` (env -> policy, or a class with ``from_env``) under ``name``.
 
@@ -78,6 +83,8 @@ def register_policy(
             raise ValueError(f"policy {name!r} is already registered (family {old.family}, {_origin(old.build)})")
         if not (cost > 0):
             raise ValueError(f"policy {name!r}: cost must be a positive number, got {cost!r}")
+        owner = obj if isinstance(obj, type) else getattr(builder, "__self__", None)  # a class by its from_env
+        joins = pool if pool is not None else (name if getattr(owner, "poolable", False) else None)
         _REGISTRY[name] = PolicyEntry(
             name,
             builder,
@@ -87,6 +94,7 @@ def register_policy(
             dict(env_kwargs) if env_kwargs else None,
             bool(bound),
             float(cost),
+            joins,
         )
         return obj
 

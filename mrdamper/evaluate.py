@@ -237,18 +237,14 @@ def evaluate(
 
 
 def _pool_of(name: str, agents: dict[str, Any]) -> str | None:
-    """The pool a policy joins in a batch (:class:`mr_env.rollout.PolicyPool`): a poolable controller's own name,
-    an agent's residual base; None for none."""
-    from agents.policy import TRAINED, residual_base
+    """The pool a policy joins in a batch (:attr:`controllers.registry.PolicyEntry.pool`; an ``--agent`` folder's
+    residual base)."""
+    from agents.policy import residual_base
 
     agent = agents.get(name)
-    if agent is not None:
-        base = residual_base(agent.path) if isinstance(agent, AgentFolder) else "none"
-    elif (TRAINED / name).is_dir() and policy_entry(name).family == "agents":
-        base = residual_base(TRAINED / name)
-    else:
-        owner = getattr(policy_entry(name).build, "__self__", None)  # a class registered by its from_env
-        return name if isinstance(owner, type) and getattr(owner, "poolable", False) else None
+    if agent is None:
+        return policy_entry(name).pool
+    base = residual_base(agent.path) if isinstance(agent, AgentFolder) else "none"
     return None if base == "none" else base
 
 

@@ -141,3 +141,16 @@ def test_plots_in_processes_are_the_plots_in_one(tmp_path):
     two = plot(traces, tmp_path / "two", 0.005, jobs=2)
     assert [p.name for p in two] == [p.name for p in one] and len(one) == 6
     assert all(a.read_bytes() == b.read_bytes() for a, b in zip(one, two, strict=True))
+
+
+def test_registry_entries_name_their_pool():
+    from controllers.registry import policy_entry
+
+    assert policy_entry("cascade").pool == "cascade"  # a poolable class: its own name
+    assert policy_entry("clipped-optimal").pool is None
+    assert policy_entry("residual-td3").pool == "cascade" and policy_entry("dagger").pool is None  # residual bases
+    register_policy("test-pooled", family="tests", default=False, pool="pid")(lambda env: None)
+    try:
+        assert policy_entry("test-pooled").pool == "pid"
+    finally:
+        del _REGISTRY["test-pooled"]
