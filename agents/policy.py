@@ -24,6 +24,10 @@ from controllers.registry import register_policy
 
 #: the files of a trained agent's folder
 MODEL_FILE, STATS_FILE, META_FILE = "agent.zip", "vecnormalize.pkl", "agent.json"
+#: the actor's MLP and observation statistics as NumPy arrays (:func:`write_actor`): a folder's deterministic actions
+#: without importing torch or Stable-Baselines3 (which then load only if something else is asked of the model)
+ACTOR_FILE = "actor.npz"
+ACTOR_FORMAT = 1
 #: the agents shipped with the package, one folder each (``mrdamper evaluate --policies NAME``)
 TRAINED = Path(__file__).resolve().parent / "trained"
 
@@ -67,11 +71,8 @@ def _layers(modules: Any) -> list[tuple[str, Any]] | None:
     return steps
 
 
-def numpy_actor(model: Any) -> Any | None:
-    """The deterministic action of an SB3 MLP policy (TD3, SAC, TQC, PPO on a flat Box) as a NumPy function of
-    normalised observations (n, d) -> (n, 1), the same numbers as ``model.predict(obs, deterministic=True)`` to
-    float32 rounding without torch's per-call overhead; None for what it does not cover (CrossQ's batch
-    renormalisation, recurrent policies, a feature extractor with parameters)."""
+def _actor_steps(model: Any) -> tuple[list[tuple[str, Any]], bool] | None:
+    """:func:`numpy_actor`'s layers of ``model`` and whether its output is clipped, or None."""
     try:
         import torch.nn as nn
     except ImportError:
@@ -98,6 +99,11 @@ def numpy_actor(model: Any) -> Any | None:
         return None
     if steps is None:
         return None
+    return steps, clip
+
+
+def _act_function(steps: list[tuple[str, Any]], clip: bool) -> Any:
+    """The NumPy forward pass of an actor's layers ``steps`` (float32), clipped to [-1, 1] if ``clip``."""
 
     def act(obs: np.ndarray) -> np.ndarray:
         h = np.asarray(obs, dtype=np.float32)
@@ -113,6 +119,110 @@ def numpy_actor(model: Any) -> Any | None:
         return np.clip(h, -1.0, 1.0) if clip else h
 
     return act
+
+
+def numpy_actor(model: Any) -> Any | None:
+    """The deterministic action of an SB3 MLP policy (TD3, SAC, TQC, PPO on a flat Box) as a NumPy function of
+    normalised observations (n, d) -> (n, 1), the same numbers as ``model.predict(obs, deterministic=True)`` to
+    float32 rounding without torch's per-call overhead; None for what it does not cover (CrossQ's batch
+    renormalisation, recurrent policies, a feature extractor with parameters)."""
+    found = _actor_steps(model)
+    return None if found is None else _act_function(*found)
+
+
+def _sha256(path: Path) -> str:
+    import hashlib
+
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def write_actor(folder: str | Path, model: Any, obs_rms: Any | None = None, clip_obs: float = 10.0,
+                epsilon: float = 1e-8) -> Path | None:  # fmt: skip
+    """Write :data:`ACTOR_FILE` in ``folder`` (beside its :data:`MODEL_FILE`, which must be written first): the
+    actor's layers as float32 arrays (:func:`numpy_actor`'s) and VecNormalize's observation statistics, with the
+    zip's SHA-256 so that a file left beside a replaced zip is not used. Returns its path, or None (nothing
+    written, a previous file removed) for a model :func:`numpy_actor` does not cover."""
+    folder = Path(folder)
+    path = folder / ACTOR_FILE
+    found = _actor_steps(model)
+    if found is None:
+        path.unlink(missing_ok=True)
+        return None
+    steps, clip = found
+    arrays: dict[str, Any] = {
+        "format": np.array(ACTOR_FORMAT),
+        "zip_sha256": np.array(_sha256(folder / MODEL_FILE)),
+        "kinds": np.array([kind for kind, _ in steps]),
+        "clip": np.array(bool(clip)),
+        "clip_obs": np.array(float(clip_obs)),
+        "epsilon": np.array(float(epsilon)),
+    }
+    for j, (kind, params) in enumerate(steps):
+        if kind == "linear":
+            arrays[f"w{j}"] = params[0]
+            if params[1] is not None:
+                arrays[f"b{j}"] = params[1]
+    if obs_rms is not None:
+        arrays["obs_mean"], arrays["obs_var"] = np.asarray(obs_rms.mean), np.asarray(obs_rms.var)
+    with path.open("wb") as f:
+        np.savez(f, **arrays)
+    return path
+
+
+class ObsStats:
+    """VecNormalize's observation statistics as read from an :data:`ACTOR_FILE`: ``mean``, ``var``."""
+
+    def __init__(self, mean: np.ndarray, var: np.ndarray) -> None:
+        self.mean, self.var = mean, var
+
+
+def read_actor(folder: str | Path) -> tuple[Any, ObsStats | None, float, float] | None:
+    """The folder's :data:`ACTOR_FILE` as ``(act, obs_rms, clip_obs, epsilon)`` (``act`` as :func:`numpy_actor`'s);
+    None if there is none, or (with a warning) if it was written for another zip than the folder's. A file that is
+    not an actor file is a ``ValueError`` that says so."""
+    folder = Path(folder)
+    path = folder / ACTOR_FILE
+    if not path.is_file():
+        return None
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            d = {k: z[k] for k in z.files}
+        if int(d["format"]) != ACTOR_FORMAT:
+            raise ValueError(f"format {int(d['format'])}, this version reads {ACTOR_FORMAT}")
+        steps: list[tuple[str, Any]] = []
+        for j, kind in enumerate(d["kinds"].tolist()):
+            if kind == "linear":
+                w, b = d[f"w{j}"], d.get(f"b{j}")
+                if w.dtype != np.float32 or w.ndim != 2 or (b is not None and b.shape != (w.shape[1],)):
+                    raise ValueError(f"layer {j}: weights {w.dtype} {w.shape}, bias {None if b is None else b.shape}")
+                steps.append((kind, (w, b)))
+            elif kind in ("relu", "tanh"):
+                steps.append((kind, None))
+            else:
+                raise ValueError(f"layer {j}: unknown kind {kind!r} (linear, relu, tanh)")
+        dims = [p[0].shape for k, p in steps if k == "linear"]
+        if not dims or any(a[1] != b[0] for a, b in zip(dims[:-1], dims[1:], strict=True)):
+            raise ValueError(f"layer shapes {dims} do not chain")
+        stats = ObsStats(d["obs_mean"], d["obs_var"]) if "obs_mean" in d else None
+        if stats is not None and not (stats.mean.shape == stats.var.shape == (dims[0][0],)):
+            raise ValueError(f"observation statistics {stats.mean.shape}, {stats.var.shape} for {dims[0][0]} inputs")
+        digest, clip = str(d["zip_sha256"]), bool(d["clip"])
+        clip_obs, epsilon = float(d["clip_obs"]), float(d["epsilon"])
+    except (OSError, ValueError, KeyError, TypeError, EOFError) as exc:
+        raise ValueError(
+            f"{path} is not an actor file ({exc}); delete it (the agent then loads from {MODEL_FILE}) or rewrite it "
+            "with python -m agents.ship --actor-files"
+        ) from None
+    if digest != _sha256(folder / MODEL_FILE):
+        import warnings
+
+        warnings.warn(
+            f"{path} was written for another {MODEL_FILE}: ignored (the agent loads from {MODEL_FILE}; rewrite it "
+            "with python -m agents.ship --actor-files)",
+            stacklevel=2,
+        )
+        return None
+    return _act_function(steps, clip), stats, clip_obs, epsilon
 
 
 class AgentPolicy:
@@ -270,21 +380,15 @@ class AgentPolicy:
                 f"agent {folder} was trained on observations {meta.get('env_observation_shape')} and actions "
                 f"{meta.get('env_action_shape')}, this env has {list(single_obs.shape)} and {list(single_act.shape)}"
             )
-        cls_ = algorithm(algo)
-        try:
-            model = cls_.load(folder / MODEL_FILE, device="cpu")
-        except Exception as exc:  # SB3 raises many kinds for a corrupt zip
-            raise ValueError(f"cannot load {folder / MODEL_FILE} as {algo} ({exc})") from None
-        obs_rms, clip_obs, eps = None, 10.0, 1e-8
-        if (folder / STATS_FILE).is_file():
-            import pickle
-
-            try:
-                with (folder / STATS_FILE).open("rb") as f:
-                    stats = pickle.load(f)  # noqa: S301 (SB3's VecNormalize.save, written by mrdamper train)
-                obs_rms, clip_obs, eps = stats.obs_rms, float(stats.clip_obs), float(stats.epsilon)
-            except Exception as exc:
-                raise ValueError(f"cannot read the observation statistics {folder / STATS_FILE} ({exc})") from None
+        actor = read_actor(folder)
+        if actor is None:
+            model = _load_model(folder, algo)
+            obs_rms, clip_obs, eps = read_stats(folder)
+            fast = numpy_actor(model)
+        else:
+            algorithm_name(algo)
+            fast, obs_rms, clip_obs, eps = actor
+            model = _ZipModel(folder, algo)
         base = make_base(meta.get("residual", "none"), env)
         # agents written before the env-rate history pushed it at their decisions (no "history_rate" key)
         policy = cls(
@@ -292,8 +396,48 @@ class AgentPolicy:
             meta.get("history", 1), meta.get("history_stride", 1), meta.get("history_encoding", "raw"),
             meta.get("history_rate", "decision"),
         )  # fmt: skip
-        policy.fast = numpy_actor(model)
+        policy.fast = fast
         return policy
+
+
+def _load_model(folder: Path, algo: str) -> Any:
+    """The SB3 model in ``folder``'s :data:`MODEL_FILE` (a clear error for a file SB3 cannot load)."""
+    cls_ = algorithm(algo)
+    try:
+        return cls_.load(folder / MODEL_FILE, device="cpu")
+    except Exception as exc:  # SB3 raises many kinds for a corrupt zip
+        raise ValueError(f"cannot load {folder / MODEL_FILE} as {algo} ({exc})") from None
+
+
+def read_stats(folder: str | Path) -> tuple[Any | None, float, float]:
+    """VecNormalize's ``(obs_rms, clip_obs, epsilon)`` from ``folder``'s :data:`STATS_FILE` (None, 10, 1e-8
+    without one)."""
+    path = Path(folder) / STATS_FILE
+    if not path.is_file():
+        return None, 10.0, 1e-8
+    import pickle
+
+    try:
+        with path.open("rb") as f:
+            stats = pickle.load(f)  # noqa: S301 (SB3's VecNormalize.save, written by mrdamper train)
+        return stats.obs_rms, float(stats.clip_obs), float(stats.epsilon)
+    except Exception as exc:
+        raise ValueError(f"cannot read the observation statistics {path} ({exc})") from None
+
+
+class _ZipModel:
+    """An agent folder's SB3 model, loaded from its zip at the first use of an attribute (with an
+    :data:`ACTOR_FILE`, the deterministic actions need none)."""
+
+    def __init__(self, folder: Path, algo: str) -> None:
+        self._folder, self._algo, self._model = folder, algo, None
+
+    def __getattr__(self, name: str) -> Any:
+        if name.startswith("_"):
+            raise AttributeError(name)
+        if self._model is None:
+            self._model = _load_model(self._folder, self._algo)
+        return getattr(self._model, name)
 
 
 class AgentFolder:
@@ -315,11 +459,17 @@ ALGORITHMS = ("sac", "td3", "ppo", "tqc", "crossq", "recurrentppo")
 CONTRIB = {"tqc": "TQC", "crossq": "CrossQ", "recurrentppo": "RecurrentPPO"}
 
 
-def algorithm(name: str) -> Any:
-    """The SB3 (or sb3-contrib: TQC, CrossQ, RecurrentPPO) algorithm class for ``name`` (case-insensitive)."""
+def algorithm_name(name: str) -> str:
+    """``name`` lower-cased if it is one of :data:`ALGORITHMS` (nothing imported), else a ``ValueError``."""
     key = str(name).lower()
     if key not in ALGORITHMS:
         raise ValueError(f"unknown algorithm {name!r}; accepted: {', '.join(ALGORITHMS)}")
+    return key
+
+
+def algorithm(name: str) -> Any:
+    """The SB3 (or sb3-contrib: TQC, CrossQ, RecurrentPPO) algorithm class for ``name`` (case-insensitive)."""
+    key = algorithm_name(name)
     if key in CONTRIB:
         try:
             import sb3_contrib

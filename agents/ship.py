@@ -6,6 +6,10 @@ evaluation); what only resuming the training needs is left out, so the shipped z
 moment estimates and anything a pretraining step attached to the model (TD3+BC's demonstrations).
 ``agent.json`` records the folder it was shipped from. A shipped agent is evaluated like the run it came from
 (the same actions, tested); ``mrdamper train --resume`` on it restarts the optimisers' moments.
+
+Beside the zip goes ``actor.npz``: the actor's MLP and the observation statistics as NumPy arrays, from which
+the agent's deterministic actions are computed without importing torch or SB3 (the same numbers).
+``python -m agents.ship --actor-files [FOLDER ...]`` (re)writes it for agent folders (default: every shipped agent).
 """
 
 from __future__ import annotations
@@ -15,7 +19,17 @@ import json
 import shutil
 from pathlib import Path
 
-from agents.policy import META_FILE, MODEL_FILE, STATS_FILE, TRAINED, algorithm
+from agents.policy import (
+    ACTOR_FILE,
+    META_FILE,
+    MODEL_FILE,
+    STATS_FILE,
+    TRAINED,
+    algorithm,
+    read_stats,
+    shipped_agents,
+    write_actor,
+)
 
 #: attributes a pretraining step may leave on a model that only training uses
 TRAINING_ONLY = ["demo_x", "demo_y", "replay_buffer"]
@@ -41,17 +55,53 @@ def ship(run: str | Path, name: str, dest: str | Path = TRAINED) -> Path:
             shutil.copyfile(run / extra, out / extra)
     meta["shipped_from"] = str(run)
     (out / META_FILE).write_text(json.dumps(meta, indent=1) + "\n")
+    write_actor(out, model, *read_stats(out))
     return out
+
+
+def write_actor_files(folders: list[Path]) -> list[Path]:
+    """(Re)write :data:`agents.policy.ACTOR_FILE` in each agent folder from its zip and statistics; returns the files
+    written (a model the NumPy actor does not cover gets none)."""
+    written = []
+    for folder in folders:
+        if not (folder / META_FILE).is_file() or not (folder / MODEL_FILE).is_file():
+            raise ValueError(f"{folder} is not an agent folder: it needs {MODEL_FILE} and {META_FILE} (mrdamper train)")
+        meta = json.loads((folder / META_FILE).read_text())
+        model = algorithm(meta["algo"]).load(folder / MODEL_FILE, device="cpu")
+        path = write_actor(folder, model, *read_stats(folder))
+        if path is not None:
+            written.append(path)
+    return written
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog="python -m agents.ship", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    parser.add_argument("run", type=Path, help="a mrdamper train output folder")
-    parser.add_argument("name", help="the shipped agent's name (mrdamper evaluate --policies NAME)")
+    parser.add_argument("run", type=Path, nargs="?", help="a mrdamper train output folder")
+    parser.add_argument("name", nargs="?", help="the shipped agent's name (mrdamper evaluate --policies NAME)")
     parser.add_argument("--dest", type=Path, default=TRAINED, help=f"where shipped agents live (default {TRAINED})")
+    parser.add_argument(
+        "--actor-files",
+        nargs="*",
+        type=Path,
+        metavar="FOLDER",
+        help=f"instead of shipping: (re)write {ACTOR_FILE} in these agent folders (none named: every shipped agent)",
+    )
     args = parser.parse_args(argv)
+    if args.actor_files is not None:
+        if args.run is not None:
+            parser.error("--actor-files takes agent folders of its own, not RUN NAME")
+        folders = args.actor_files or [TRAINED / name for name in shipped_agents()]
+        try:
+            written = write_actor_files(folders)
+        except (OSError, ValueError, KeyError) as exc:
+            raise SystemExit(f"agents.ship: {exc}") from None
+        for path in written:
+            print(f"wrote {path} ({path.stat().st_size / 1e6:.2f} MB)")
+        return 0
+    if args.run is None or args.name is None:
+        parser.error("give RUN and NAME (or --actor-files)")
     try:
         out = ship(args.run, args.name, args.dest)
     except (OSError, ValueError, KeyError) as exc:

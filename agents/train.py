@@ -36,7 +36,7 @@ from typing import Any
 
 import numpy as np
 
-from agents.policy import ALGORITHMS, META_FILE, MODEL_FILE, STATS_FILE, AgentPolicy, algorithm
+from agents.policy import ALGORITHMS, META_FILE, MODEL_FILE, STATS_FILE, AgentPolicy, algorithm, write_actor
 from agents.pretrain import EXPERTS
 from agents.residual import DEFAULT_RESIDUAL_SCALE, RESIDUAL_BASES
 from agents.reward import REWARD_KINDS, RewardTransform
@@ -386,9 +386,12 @@ def train(
         time.time() - tic + float(previous.get("wall_time_s", 0.0)) + (pretrain_time if settings else 0.0), 1
     )
     model.save(out / MODEL_FILE, exclude=["demo_x", "demo_y"])  # TD3+BC's demonstrations stay out of the zip
-    if _stats(env) is not None:
+    stats = _stats(env)
+    if stats is not None:
         env.save(str(out / STATS_FILE))
     (out / META_FILE).write_text(json.dumps(meta, indent=1) + "\n")
+    # the deterministic actor as NumPy arrays: evaluating the agent then needs neither torch nor SB3
+    write_actor(out, model, **(stats or {}))
     import gymnasium as gym
 
     probe = gym.make(ENV_ID, **eval_kwargs)

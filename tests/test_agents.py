@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+import warnings
 
 import gymnasium as gym
 import numpy as np
@@ -402,3 +403,69 @@ def test_train_on_a_mix_records_every_configuration(tmp_path):
     for bad in ("[]", "[1]", '"sine"'):
         with pytest.raises(SystemExit):
             main([*argv, "--env-kwargs", bad, "--out", str(tmp_path / "bad")])
+
+
+def _actions(policy, seed=3, steps=200):
+    venv = gym.make_vec(ENV_ID, num_envs=3, duration=0.05)
+    obs, _ = venv.reset(seed=seed)
+    start, out = np.ones(3, bool), []
+    for _ in range(steps):
+        a, _ = policy.predict(obs, None, start)
+        start[:] = False
+        obs, *_ = venv.step(a)
+        out.append(a)
+    venv.close()
+    return np.concatenate(out)
+
+
+@pytest.mark.parametrize("name", ["dagger", "residual-td3"])
+def test_actor_file_gives_the_zips_actions(name, tmp_path):
+    import shutil
+
+    from agents.policy import ACTOR_FILE, TRAINED
+
+    assert (TRAINED / name / ACTOR_FILE).is_file()  # shipped beside the zip
+    bare = tmp_path / name
+    shutil.copytree(TRAINED / name, bare)
+    (bare / ACTOR_FILE).unlink()
+    env = gym.make_vec(ENV_ID, num_envs=3, duration=0.05)
+    fast, slow = AgentPolicy.load(TRAINED / name, env), AgentPolicy.load(bare, env)
+    assert np.array_equal(_actions(fast), _actions(slow))  # bitwise: the same float32 products
+    # the zip's model is still there on demand (e.g. the stochastic actions), loaded at its first use
+    assert type(fast.model.policy).__name__ == type(slow.model.policy).__name__
+
+
+def test_actor_file_loads_without_torch():
+    code = (
+        "import sys, gymnasium as gym, mr_env; from agents.policy import AgentPolicy, TRAINED; "
+        "p = AgentPolicy.load(TRAINED / 'dagger', gym.make('MRDamperForceTracking-v0', duration=0.005)); "
+        "o, _ = p.predict(__import__('numpy').zeros(8, 'float32'), None, True); print('torch' in sys.modules)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "False"
+
+
+def test_actor_file_of_another_zip_is_ignored_and_a_corrupt_one_refused(tmp_path):
+    import shutil
+
+    from agents.policy import ACTOR_FILE, TRAINED
+    from agents.ship import main as ship_main
+
+    env = gym.make_vec(ENV_ID, num_envs=3, duration=0.05)
+    other = tmp_path / "other"
+    shutil.copytree(TRAINED / "dagger", other)
+    for name in ("agent.zip", "vecnormalize.pkl"):  # dagger-s1's agent beside dagger's actor file
+        shutil.copyfile(TRAINED / "dagger-s1" / name, other / name)
+    with pytest.warns(UserWarning, match="written for another agent.zip"):
+        policy = AgentPolicy.load(other, env)
+    expected = _actions(AgentPolicy.load(TRAINED / "dagger-s1", env))
+    assert np.array_equal(_actions(policy), expected)
+    assert ship_main(["--actor-files", str(other)]) == 0  # rewritten from the folder's own zip: no warning now
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert np.array_equal(_actions(AgentPolicy.load(other, env)), expected)
+    (other / ACTOR_FILE).write_bytes(b"not an npz")
+    with pytest.raises(ValueError, match=r"actor.npz is not an actor file .*delete it"):
+        AgentPolicy.load(other, env)
+    with pytest.raises(SystemExit):
+        ship_main(["--actor-files", str(tmp_path / "missing")])

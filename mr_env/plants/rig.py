@@ -287,8 +287,9 @@ class BoucWenRig:
         self.rng = np.random.default_rng(rng)
         # Exact decay of u - i from the sample start to each half-substep j = 0..2m (held current).
         decay = np.exp(-np.multiply.outer(self._offsets(), self._c.eta))
-        self._decay = decay.tolist() if decay.ndim == 1 else list(decay)
         self._frac = [j / (2 * self.substeps) for j in range(2 * self.substeps + 1)]
+        self._frac_col = np.array(self._frac)[:, None]
+        self._set_decay(decay.tolist() if decay.ndim == 1 else list(decay))
         self.y = np.zeros(self.n)
         self.z = np.zeros(self.n)
         self.u = np.zeros(self.n)
@@ -316,15 +317,21 @@ class BoucWenRig:
         if not np.array_equal(np.broadcast_to(coef.eta, (self.n,)), np.broadcast_to(self._c.eta, (self.n,))):
             offs = self._offsets()
             if isinstance(coef.eta, float):
-                self._decay = np.exp(-np.multiply.outer(offs, coef.eta)).tolist()
+                self._set_decay(np.exp(-np.multiply.outer(offs, coef.eta)).tolist())
             else:
                 cols = [np.exp(-np.multiply.outer(offs, e)) for e in coef.eta.tolist()]
-                self._decay = list(np.stack(cols, axis=1))
+                self._set_decay(list(np.stack(cols, axis=1)))
         elif isinstance(coef.eta, np.ndarray) and isinstance(self._c.eta, float):
-            self._decay = [np.full(self.n, d) for d in self._decay]
+            self._set_decay([np.full(self.n, d) for d in self._decay])
         elif isinstance(coef.eta, float) and isinstance(self._c.eta, np.ndarray):
-            self._decay = [float(d[0]) for d in self._decay]
+            self._set_decay([float(d[0]) for d in self._decay])
         self.params, self._c = params, coef
+
+    def _set_decay(self, decay: list) -> None:
+        """The current lag's decay factors at the half-substeps: a list (floats, or (n,) arrays with one η per
+        damper) and the same stacked as a column (2m + 1, 1) or (2m + 1, n) for the batched drive."""
+        self._decay = decay
+        self._decay_col = np.array(decay, dtype=float).reshape(len(decay), -1)
 
     @property
     def state(self) -> np.ndarray:
@@ -334,10 +341,19 @@ class BoucWenRig:
     def _advance(self, i, y, z, u, x, v, x1, v1, copysign):
         """One sample from (y, z, u) with current ``i`` held and motion interpolated (x, v) → (x1, v1)."""
         c, d_u = self._c, u - i
-        drives, g = [], None
-        for frac, dec in zip(self._frac, self._decay, strict=True):
-            g = c.at(i + d_u * dec)
-            drives.append(c.drive(g, x + frac * (x1 - x), v + frac * (v1 - v)))
+        if copysign is math.copysign:  # floats: the drive at each half-substep in turn
+            drives, g = [], None
+            for frac, dec in zip(self._frac, self._decay, strict=True):
+                g = c.at(i + d_u * dec)
+                drives.append(c.drive(g, x + frac * (x1 - x), v + frac * (v1 - v)))
+        else:
+            # arrays: every half-substep's drive at once, as (2m + 1, n) stacks (the same elementwise arithmetic
+            # as one at a time, with a third of the NumPy calls: at this batch size a call costs more than its
+            # values)
+            frac = self._frac_col
+            gs = c.at(i + d_u * self._decay_col)
+            drives = list(zip(*c.drive(gs, x + frac * (x1 - x), v + frac * (v1 - v)), strict=True))
+            g = tuple(q[-1] for q in gs)
         for s in range(self.substeps):
             y, z = c.rk4(self.h, y, z, drives[2 * s], drives[2 * s + 1], drives[2 * s + 2], copysign)
         return y, z, i + d_u * self._decay[-1], c.force(g, y, z, x1, v1)
