@@ -4,6 +4,7 @@ transforms, behaviour cloning + DAgger on the cascade, fine-tuning that keeps it
 from __future__ import annotations
 
 import json
+import warnings
 
 import gymnasium as gym
 import numpy as np
@@ -264,8 +265,11 @@ def test_shipping_keeps_the_actions_and_drops_what_only_training_needs(tmp_path)
     assert not slim.actor.optimizer.state and not slim.critic.optimizer.state  # no Adam moments shipped
     assert getattr(slim, "demo_x", None) is None  # nor the demonstrations
     assert json.loads((shipped / "agent.json").read_text())["shipped_from"] == str(run)
+    assert (run / "actor.npz").is_file() and (shipped / "actor.npz").is_file()  # each for its own zip
     env = gym.make_vec(ENV_ID, num_envs=2, duration=0.01)
-    a, b = AgentPolicy.load(run, env), AgentPolicy.load(shipped, env)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # neither actor file is taken for another zip's
+        a, b = AgentPolicy.load(run, env), AgentPolicy.load(shipped, env)
     obs, _ = env.reset(seed=3)
     for k in range(20):
         x, _ = a.predict(obs, None, np.full(2, k == 0))
@@ -276,3 +280,5 @@ def test_shipping_keeps_the_actions_and_drops_what_only_training_needs(tmp_path)
         ship_main([str(tmp_path), "x", "--dest", str(tmp_path / "trained")])
     with pytest.raises(SystemExit, match="plain folder name"):
         ship_main([str(run), "../x", "--dest", str(tmp_path / "trained")])
+    with pytest.raises(SystemExit):
+        ship_main([])  # RUN and NAME, or --actor-files
