@@ -44,6 +44,7 @@ import mr_env  # noqa: F401  (registers the env)
 from agents.policy import AgentFolder  # importing agents registers the shipped agents by name
 from controllers.registry import make_policy, policy_entry, policy_names
 from controllers.table1 import _grid
+from mr_env.env import EnvConfig
 from mr_env.plants import VARIATIONS, plant_names
 from mr_env.results import provenance
 from mr_env.rollout import (
@@ -209,13 +210,20 @@ def evaluate(
         raise ValueError(f"jobs must be a positive number of processes, got {jobs!r}")
     names = list(policies) + list(agents)
     parts = _parts(names, agents, int(jobs))
-    bar = tqdm(total=0, desc="evaluate", unit="step", disable=not progress, file=sys.stderr, unit_scale=True)
+    # the bar counts env steps (a step of one episode: scenario x seed x policy), all known before any env is built;
+    # the parts' own counts replace it once every part has reported (the same number: tested)
+    expected = len(names) * seeds * sum(EnvConfig(**sc.env_kwargs(duration)).n_steps for sc in scenarios)
+    bar = tqdm(total=expected, desc="evaluate", unit=" env-steps", disable=not progress, file=sys.stderr,
+               unit_scale=True)  # fmt: skip
     postfix: dict[int, str] = {}
+    totals: dict[int, int] = {}
 
     def report(part: int, kind: str, value: Any) -> None:
         if kind == "total":
-            bar.total += value
-            bar.refresh()
+            totals[part] = value
+            if len(totals) == len(parts):
+                bar.total = sum(totals.values())
+                bar.refresh()
         elif kind == "steps":
             bar.update(value)
         else:
@@ -354,8 +362,8 @@ def _part_process(writer: Any, run: _Run, names: list[str]) -> None:
 
 def _evaluate_part(run: _Run, names: list[str], report: Callable[[str, Any], None]) -> Results:
     """:func:`evaluate` of the policies ``names`` in this process: rows keyed (scenario index, policy) and traces
-    keyed (scenario name, policy). ``report("total", steps)`` once, then ``report("steps", k)`` and
-    ``report("postfix", text)`` as it goes."""
+    keyed (scenario name, policy). ``report("total", steps)`` once (env steps: each row's steps, rows of every
+    policy's copy), then ``report("steps", k)`` and ``report("postfix", text)`` as it goes."""
     scenarios, agents, seeds, duration, settle = run.scenarios, run.agents, run.seeds, run.duration, run.settle
     venvs: list[Any] = []
 
@@ -396,7 +404,7 @@ def _evaluate_part(run: _Run, names: list[str], report: Callable[[str, Any], Non
     for name in names:
         by_extra.setdefault(repr(sorted(extra_of(name).items())), []).append(name)
     runs = [(group, make_batches(extra_of(group[0]), len(group))) for group in by_extra.values()]
-    report("total", sum(batch.n_steps for _, batches in runs for _, batch in batches))
+    report("total", sum(batch.n_steps * batch.num_envs for _, batches in runs for _, batch in batches))
     rows: dict[tuple[int, str], dict[str, Any]] = {}
     traces: dict[tuple[str, str], Episode] = {}
     try:
@@ -415,7 +423,7 @@ def _evaluate_part(run: _Run, names: list[str], report: Callable[[str, Any], Non
                         policy.row_block = seeds
                     built.append((policy, view.rows))
                 mux = RowPolicies(built, pool=run.pool)
-                ep = run_policy(batch, mux, progress=partial(report, "steps"))
+                ep = run_policy(batch, mux, progress=lambda k, rows=batch.num_envs: report("steps", k * rows))
                 for (policy, own), name, spent in zip(built, group, mux.spent, strict=True):
                     mine = episode_rows(ep, own, spent / (batch.n_steps * own.size) * 1e6)
                     for i, sc_ep in zip(members, split_episode(mine, [seeds] * len(members)), strict=True):

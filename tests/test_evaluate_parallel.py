@@ -154,3 +154,15 @@ def test_registry_entries_name_their_pool():
         assert policy_entry("test-pooled").pool == "pid"
     finally:
         del _REGISTRY["test-pooled"]
+
+
+@pytest.mark.parametrize("jobs", [1, 2])
+def test_progress_counts_every_env_step_from_the_start(jobs, capsys):
+    import re
+
+    # 2 scenarios x 3 policies x 2 seeds x 150 steps, whatever the processes
+    evaluate([SCENARIOS[0], SCENARIOS[5]], ["pid", "passive-on", "cascade"], {}, 2, 0.015, 0.005, jobs=jobs)
+    err = capsys.readouterr().err.replace("\r", "\n")
+    counts = re.findall(r"evaluate: +\d+%\|[^|]*\| ([\d.]+k?)/([\d.]+k?) \[", err)
+    assert counts and "env-steps/s" in err, "no progress bar drawn"
+    assert counts[0] == ("0.00", "1.80k") and counts[-1] == ("1.80k", "1.80k")
