@@ -17,6 +17,11 @@ ratio to the first configuration's wall time, measured one after the other on th
 CLI (``mrdamper evaluate --out DIR``, a fresh process: imports, tables, CSV/JSON and plots) with its defaults.
 Target: the CLI ≤ 60 s on a 2-core machine.
 
+Where the time goes, from the last configuration: each process's wall time (``evaluate(timings=)``), split into
+its policies' own compute (each policy's measured ``policy_us`` × steps × its rows; a pooled controller's time is
+shared by the rows it serves) and the rest of the part (the envs' steps, the episodes' series, the batch's
+bookkeeping, building the policies).
+
     python benchmarks/evaluate_speed.py --json docs/results/evaluate_speed.json
 """
 
@@ -57,13 +62,33 @@ def default_scenarios() -> list[Scenario]:
     return scenarios_from(parser.parse_args([]))
 
 
+SEEDS, DURATION, SETTLE = 2, 1.5, 0.1
+
+
 def time_config(jobs: int, pool: bool) -> dict[str, Any]:
-    """One evaluation of the defaults: wall and CPU seconds, and its figures."""
+    """One evaluation of the defaults: wall and CPU seconds, its figures, and where each part's time went."""
     cpu, tic = _cpu(), time.perf_counter()
+    timings: dict[str, Any] = {}
     with threadpool_limits(1, user_api="blas"):
         scenarios, policies = default_scenarios(), default_policies()
-        rows, _ = evaluate(scenarios, policies, {}, 2, 1.5, 0.1, progress=True, jobs=jobs, pool=pool)
-    return {"wall_s": time.perf_counter() - tic, "cpu_s": _cpu() - cpu, "figures": _figures(rows)}
+        rows, _ = evaluate(
+            scenarios, policies, {}, SEEDS, DURATION, SETTLE, progress=True, jobs=jobs, pool=pool, timings=timings
+        )
+    wall = time.perf_counter() - tic
+    return {"wall_s": wall, "cpu_s": _cpu() - cpu, "figures": _figures(rows), "parts": breakdown(rows, timings)}
+
+
+def breakdown(rows: list[dict[str, Any]], timings: dict[str, Any]) -> list[dict[str, Any]]:
+    """Per part: its wall time, its policies' compute (s) and the rest (s)."""
+    steps = round(DURATION / 1e-4)  # the default ts
+    compute: dict[str, float] = {}
+    for r in rows:  # policy_us: µs per step and row, the row's share of what its policy (or pool) spent
+        compute[r["policy"]] = compute.get(r["policy"], 0.0) + r["policy_us"] * 1e-6 * steps * r["seeds"]
+    out = []
+    for part in timings["parts"]:
+        own = {name: compute[name] for name in part["policies"]}
+        out.append({**part, "policy_s": own, "rest_s": part["wall_s"] - sum(own.values())})
+    return out
 
 
 def time_cli() -> float:
@@ -104,8 +129,14 @@ def main(argv: list[str] | None = None) -> int:
         r["ratio"] = r["wall_s"] / base
         print(f"{r['configuration']:<40} {r['wall_s']:9.1f} {r['cpu_s']:9.1f} {r['ratio']:8.2f}")
     print(f"same figures in every configuration (bitwise): {same}")
+    print(f"\nwhere the time goes ({runs[-1]['configuration']}):")
+    for j, part in enumerate(runs[-1]["parts"]):
+        policies = ", ".join(f"{n} {t:.1f}" for n, t in sorted(part["policy_s"].items(), key=lambda x: -x[1]))
+        print(f"process {j}: {part['wall_s']:.1f} s = policies {sum(part['policy_s'].values()):.1f} s ({policies}) "
+              f"+ envs, episodes, bookkeeping {part['rest_s']:.1f} s")  # fmt: skip
     result: dict[str, Any] = {
-        "configurations": [{k: v for k, v in r.items() if k != "figures"} for r in runs],
+        "configurations": [{k: v for k, v in r.items() if k not in ("figures", "parts")} for r in runs],
+        "parts": runs[-1]["parts"],
         "same_figures": same,
         "rows": len(runs[0]["figures"]),
         "cpus": default_jobs(),

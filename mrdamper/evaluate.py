@@ -28,6 +28,7 @@ import multiprocessing
 import multiprocessing.connection
 import os
 import sys
+import time
 import traceback
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, astuple, dataclass, replace
@@ -186,6 +187,7 @@ def evaluate(
     keep: Callable[[Scenario, str], bool] | None = None,
     jobs: int = 1,
     pool: bool = True,
+    timings: dict[str, Any] | None = None,
 ) -> tuple[list[dict[str, Any]], dict[tuple[str, str], Episode]]:
     """Run every policy on every scenario; returns result rows (mean over seeds, with the spread), scenario by
     scenario, and the traces of the scenarios/policies ``keep`` selects (default all).
@@ -205,7 +207,10 @@ def evaluate(
     parts balanced by the registry's :attr:`~controllers.registry.PolicyEntry.cost` hints), each part run as
     above in a process of its own (forked, on Linux) with its own copy of the envs. A policy's rows do not depend
     on which policies run beside it, so every figure is the same as with ``jobs=1``; the compute-time column is
-    measured in each policy's own process."""
+    measured in each policy's own process.
+
+    ``timings``, if given, is filled with ``"parts"``: for each part, its ``policies`` and its ``wall_s`` (the
+    part's own run: envs, episodes, steps and policies; what ``benchmarks/evaluate_speed.py`` breaks down)."""
     if int(jobs) != jobs or jobs < 1:
         raise ValueError(f"jobs must be a positive number of processes, got {jobs!r}")
     names = list(policies) + list(agents)
@@ -231,13 +236,18 @@ def evaluate(
             bar.set_postfix_str("; ".join(postfix[k] for k in sorted(postfix)))
 
     run = _Run(scenarios, agents, seeds, duration, settle, keep, pool)
+    walls: dict[int, float] = {}
     try:
         if len(parts) == 1:
+            tic = time.perf_counter()
             rows, traces = _evaluate_part(run, names, partial(report, 0))
+            walls[0] = time.perf_counter() - tic
         else:
-            rows, traces = _evaluate_parts(run, parts, report)
+            rows, traces = _evaluate_parts(run, parts, report, walls)
     finally:
         bar.close()
+    if timings is not None:
+        timings["parts"] = [{"policies": part, "wall_s": walls[j]} for j, part in enumerate(parts)]
     results = [rows[(i, name)] for i in range(len(scenarios)) for name in names]
     order = [(sc.name, name) for sc in scenarios for name in names]
     traces = {key: traces[key] for key in order if key in traces}
@@ -300,8 +310,11 @@ class _Run:
 Results = tuple[dict[tuple[int, str], dict[str, Any]], dict[tuple[str, str], Episode]]
 
 
-def _evaluate_parts(run: _Run, parts: list[list[str]], report: Callable[[int, str, Any], None]) -> Results:
-    """Each part in a forked process (:func:`_evaluate_part`), its progress relayed to ``report``."""
+def _evaluate_parts(
+    run: _Run, parts: list[list[str]], report: Callable[[int, str, Any], None], walls: dict[int, float]
+) -> Results:
+    """Each part in a forked process (:func:`_evaluate_part`), its progress relayed to ``report``, its wall time
+    put in ``walls``."""
     ctx = multiprocessing.get_context("fork")
     conns, procs = [], []
     rows: dict[tuple[int, str], dict[str, Any]] = {}
@@ -330,6 +343,7 @@ def _evaluate_parts(run: _Run, parts: list[list[str]], report: Callable[[int, st
                 if kind == "done":
                     rows.update(value[0])
                     traces.update(value[1])
+                    walls[j] = value[2]
                     del pending[j]
                 elif kind == "error":
                     raise RuntimeError(f"evaluation process {j} ({', '.join(parts[j])}) failed:\n{value}")
@@ -351,9 +365,10 @@ def _part_process(writer: Any, run: _Run, names: list[str]) -> None:
         torch = sys.modules.get("torch")
         if torch is not None:  # no intra-op threads in a forked child (and the CPUs are the parts')
             torch.set_num_threads(1)
+        tic = time.perf_counter()
         with threadpool_limits(1, user_api="blas"):
             out = _evaluate_part(run, names, lambda kind, value: writer.send((kind, value)))
-        writer.send(("done", out))
+        writer.send(("done", (*out, time.perf_counter() - tic)))
     except BaseException:  # noqa: BLE001 (everything reaches the parent, which raises it)
         writer.send(("error", traceback.format_exc()))
     finally:

@@ -410,3 +410,16 @@ def _evaluate_speed(data: dict[str, Any]) -> Rows:
         rows.append(["`mrdamper evaluate` (CLI: imports, tables, plots)", cli, "", "", "≤ 60 s"])
     rows.append(["same figures in every configuration (bitwise)", "yes" if data["same_figures"] else "NO", "", "", ""])
     return ["how it runs", "wall (s)", "CPU (s)", "× first", "target"], rows
+
+
+@register_table("evaluate-speed-parts", "docs/results/evaluate_speed.json", align="lrrrl")
+def _evaluate_speed_parts(data: dict[str, Any]) -> Rows:
+    """Where the main job's time goes: each process of the last configuration, its policies' compute and the rest."""
+    rows = []
+    for j, part in enumerate(data["parts"]):
+        own = sorted(part["policy_s"].items(), key=lambda x: -x[1])
+        rows.append([
+            str(j), f"{part['wall_s']:.1f}", f"{sum(t for _, t in own):.1f}", f"{part['rest_s']:.1f}",
+            ", ".join(f"{name} {t:.1f}" for name, t in own),
+        ])  # fmt: skip
+    return ["process", "wall (s)", "policies' compute (s)", "envs, episodes, bookkeeping (s)", "per policy (s)"], rows

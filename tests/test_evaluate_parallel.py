@@ -161,7 +161,12 @@ def test_progress_counts_every_env_step_from_the_start(jobs, capsys):
     import re
 
     # 2 scenarios x 3 policies x 2 seeds x 150 steps, whatever the processes
-    evaluate([SCENARIOS[0], SCENARIOS[5]], ["pid", "passive-on", "cascade"], {}, 2, 0.015, 0.005, jobs=jobs)
+    timings: dict = {}
+    policies = ["pid", "passive-on", "cascade"]
+    evaluate([SCENARIOS[0], SCENARIOS[5]], policies, {}, 2, 0.015, 0.005, jobs=jobs, timings=timings)
+    parts = timings["parts"]
+    assert len(parts) == jobs and sorted(n for p in parts for n in p["policies"]) == sorted(policies)
+    assert all(p["wall_s"] > 0 for p in parts)
     err = capsys.readouterr().err.replace("\r", "\n")
     counts = re.findall(r"evaluate: +\d+%\|[^|]*\| ([\d.]+k?)/([\d.]+k?) \[", err)
     assert counts and "env-steps/s" in err, "no progress bar drawn"
