@@ -319,16 +319,20 @@ class CascadePolicy(_EsoSmcOnCurrent):
                 f"{type(self).__name__} state contains NaN or inf in rows [0]; "
                 "pass state=None or episode_start=True for them to start fresh"
             )
-        H, lag = self.forward.n_hidden, self._lag
-        sc = self._scalar
+        sc, lag = self._scalar, self._lag
         if fresh:
-            zhat, mem, u, ahead, prev_coef = [force / self.law.params.gain, 0.0, 0.0], [0.0] * H, 0.0, None, [0.0] * 3
+            zhat, mem, u, ahead = [force / self.law.params.gain, 0.0, 0.0], [0.0] * sc.n_hidden, 0.0, None
+            prev_coef = [0.0] * 3
         else:
             mem, u, coef = sc.step(row[3:lag], row[lag], prev, x, v)
+            c0, c1, c2 = coef
             c = u * sc.inv_is
-            zhat = self.observer.update_one(row[:3], force, coef[0] + c * (coef[1] + c * coef[2]))
-            old = row[self._prev]
-            ahead = [2.0 * a - b for a, b in zip(coef, old, strict=True)] if row[self._started] > 0.5 else coef
+            zhat = self.observer.update_one(row[:3], force, c0 + c * (c1 + c * c2))
+            if row[self._started] > 0.5:
+                o0, o1, o2 = row[self._prev]
+                ahead = [2.0 * c0 - o0, 2.0 * c1 - o1, 2.0 * c2 - o2]
+            else:
+                ahead = coef
             prev_coef = coef
         if ahead is None:
             i = 0.0  # no memory yet: 0 A

@@ -240,9 +240,13 @@ class ExtendedStateObserver:
 
     def update_one(self, z: list[float], force: float, u_prev: float) -> list[float]:
         """:meth:`update` for one row in plain floats (the single-observation fast path): returns ẑ_k."""
-        zb = [
-            r[0] * z[0] + r[1] * z[1] + r[2] * z[2] + b * u_prev
-            for r, b in zip(self._Ad_rows, self._Bd_list, strict=True)
-        ]
-        innov = force - self._K * zb[0]
-        return [a + g * innov for a, g in zip(zb, self._L_list, strict=True)]
+        # written out (the same operations, in the same order, as the row-by-row sums): a comprehension's calls
+        # cost more than the arithmetic here
+        (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = self._Ad_rows
+        (b0, b1, b2), (l0, l1, l2) = self._Bd_list, self._L_list
+        z0, z1, z2 = z
+        zb0 = a00 * z0 + a01 * z1 + a02 * z2 + b0 * u_prev
+        zb1 = a10 * z0 + a11 * z1 + a12 * z2 + b1 * u_prev
+        zb2 = a20 * z0 + a21 * z1 + a22 * z2 + b2 * u_prev
+        innov = force - self._K * zb0
+        return [zb0 + l0 * innov, zb1 + l1 * innov, zb2 + l2 * innov]

@@ -559,8 +559,13 @@ class ScalarGatedStep:
                     n = tanh(n)
             new.append(_Z_LIMIT if n > _Z_LIMIT else (-_Z_LIMIT if n < -_Z_LIMIT else n))
         zz = new + z
-        rows = zip(self._Q, self._Px, self._Pv, strict=True)
-        coef = [sum(map(operator.mul, q, zz)) + x * px + v * pv for q, px, pv in rows]
+        (q0, q1, q2), (px0, px1, px2), (pv0, pv1, pv2) = self._Q, self._Px, self._Pv
+        mul = operator.mul
+        coef = [
+            sum(map(mul, q0, zz)) + x * px0 + v * pv0,
+            sum(map(mul, q1, zz)) + x * px1 + v * pv1,
+            sum(map(mul, q2, zz)) + x * px2 + v * pv2,
+        ]
         return new, u, coef
 
 
