@@ -105,6 +105,10 @@ EXCITATIONS = {
 PLANT_VARIANTS = {"rig-perturbed": ("rig", {"perturbation": 0.3})}
 #: the cost hint of an agent given as an SB3 zip (no description to read: an MLP at every step)
 SB3_ZIP_COST = 8.0
+#: what every policy adds to its process beyond its own compute, in the cost hints' units: its copy of the rows in
+#: every env step and its share of the batch's bookkeeping (the processes' "rest" in benchmarks/evaluate_speed.py
+#: grew by about this per policy)
+PER_POLICY_COST = 1.0
 DEFAULTS = {
     "plants": "hammerstein,rig",
     "references": "sine,reachable",
@@ -284,7 +288,7 @@ def _parts(names: list[str], agents: dict[str, Any], jobs: int) -> list[list[str
     for name in names:
         key = _pool_of(name, agents)
         units.setdefault(("pool", key) if key is not None else ("alone", name), []).append(name)
-    cost = {name: _cost(name, agents) for name in names}
+    cost = {name: _cost(name, agents) + PER_POLICY_COST for name in names}
     loads, parts = [0.0] * min(jobs, len(units)), [[] for _ in range(min(jobs, len(units)))]
     for unit in sorted(units.values(), key=lambda u: -sum(cost[n] for n in u)):
         j = int(np.argmin(loads))
