@@ -359,10 +359,8 @@ class AgentPolicy:
     def load(cls, path: str | Path, env: Any) -> AgentPolicy:
         """The agent in folder ``path`` (``mrdamper train --out``), checked against ``env`` (its ``ts``, its
         observation and action spaces); the residual base is rebuilt from ``env``."""
-        folder = Path(path)
+        folder = agent_folder(path)
         meta_path = folder / META_FILE
-        if not meta_path.is_file() or not (folder / MODEL_FILE).is_file():
-            raise ValueError(f"{folder} is not an agent folder: it needs {MODEL_FILE} and {META_FILE} (mrdamper train)")
         try:
             meta = json.loads(meta_path.read_text())
             algo, ts = meta["algo"], float(meta["ts"])
@@ -382,7 +380,7 @@ class AgentPolicy:
             )
         actor = read_actor(folder)
         if actor is None:
-            model = _load_model(folder, algo)
+            model = load_model(folder, algo)
             obs_rms, clip_obs, eps = read_stats(folder)
             fast = numpy_actor(model)
         else:
@@ -400,7 +398,16 @@ class AgentPolicy:
         return policy
 
 
-def _load_model(folder: Path, algo: str) -> Any:
+def agent_folder(path: str | Path) -> Path:
+    """``path`` as a :class:`~pathlib.Path` if it holds an agent (:data:`MODEL_FILE` and :data:`META_FILE`), else a
+    ``ValueError`` that says what is missing."""
+    folder = Path(path)
+    if not (folder / META_FILE).is_file() or not (folder / MODEL_FILE).is_file():
+        raise ValueError(f"{folder} is not an agent folder: it needs {MODEL_FILE} and {META_FILE} (mrdamper train)")
+    return folder
+
+
+def load_model(folder: Path, algo: str) -> Any:
     """The SB3 model in ``folder``'s :data:`MODEL_FILE` (a clear error for a file SB3 cannot load)."""
     cls_ = algorithm(algo)
     try:
@@ -436,7 +443,7 @@ class _ZipModel:
         if name.startswith("_"):
             raise AttributeError(name)
         if self._model is None:
-            self._model = _load_model(self._folder, self._algo)
+            self._model = load_model(self._folder, self._algo)
         return getattr(self._model, name)
 
 
@@ -444,11 +451,7 @@ class AgentFolder:
     """A ``mrdamper train`` output folder, loaded per env by :meth:`load_for` (``mrdamper evaluate --agent``)."""
 
     def __init__(self, path: str | Path) -> None:
-        self.path = Path(path)
-        if not (self.path / META_FILE).is_file() or not (self.path / MODEL_FILE).is_file():
-            raise ValueError(
-                f"{self.path} is not an agent folder: it needs {MODEL_FILE} and {META_FILE} (mrdamper train)"
-            )
+        self.path = agent_folder(path)
 
     def load_for(self, env: Any) -> AgentPolicy:
         return AgentPolicy.load(self.path, env)

@@ -25,7 +25,8 @@ from agents.policy import (
     MODEL_FILE,
     STATS_FILE,
     TRAINED,
-    algorithm,
+    agent_folder,
+    load_model,
     read_stats,
     shipped_agents,
     write_actor,
@@ -37,13 +38,11 @@ TRAINING_ONLY = ["demo_x", "demo_y", "replay_buffer"]
 
 def ship(run: str | Path, name: str, dest: str | Path = TRAINED) -> Path:
     """Copy the agent in ``run`` to ``dest / name`` (see the module docstring); returns the new folder."""
-    run, out = Path(run), Path(dest) / name
-    if not (run / META_FILE).is_file() or not (run / MODEL_FILE).is_file():
-        raise ValueError(f"{run} is not an agent folder: it needs {MODEL_FILE} and {META_FILE} (mrdamper train)")
+    run, out = agent_folder(run), Path(dest) / name
     if not name or "/" in name or name.startswith("."):
         raise ValueError(f"an agent name is a plain folder name, got {name!r}")
     meta = json.loads((run / META_FILE).read_text())
-    model = algorithm(meta["algo"]).load(run / MODEL_FILE, device="cpu")
+    model = load_model(run, meta["algo"])
     for owner in (getattr(model, "actor", None), getattr(model, "critic", None), model.policy):
         optimizer = getattr(owner, "optimizer", None)
         if optimizer is not None:
@@ -63,11 +62,8 @@ def write_actor_files(folders: list[Path]) -> list[Path]:
     """(Re)write :data:`agents.policy.ACTOR_FILE` in each agent folder from its zip and statistics; returns the files
     written (a model the NumPy actor does not cover gets none)."""
     written = []
-    for folder in folders:
-        if not (folder / META_FILE).is_file() or not (folder / MODEL_FILE).is_file():
-            raise ValueError(f"{folder} is not an agent folder: it needs {MODEL_FILE} and {META_FILE} (mrdamper train)")
-        meta = json.loads((folder / META_FILE).read_text())
-        model = algorithm(meta["algo"]).load(folder / MODEL_FILE, device="cpu")
+    for folder in map(agent_folder, folders):
+        model = load_model(folder, json.loads((folder / META_FILE).read_text())["algo"])
         path = write_actor(folder, model, *read_stats(folder))
         if path is not None:
             written.append(path)

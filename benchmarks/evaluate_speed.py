@@ -39,6 +39,7 @@ from typing import Any
 
 from threadpoolctl import threadpool_limits
 
+from mr_env.env import EnvConfig
 from mr_env.results import write_json
 from mr_env.rollout import METRICS
 from mrdamper.evaluate import Scenario, add_arguments, default_jobs, default_policies, evaluate, scenarios_from
@@ -80,7 +81,7 @@ def time_config(jobs: int, pool: bool) -> dict[str, Any]:
 
 def breakdown(rows: list[dict[str, Any]], timings: dict[str, Any]) -> list[dict[str, Any]]:
     """Per part: its wall time, its policies' compute (s) and the rest (s)."""
-    steps = round(DURATION / 1e-4)  # the default ts
+    steps = EnvConfig(duration=DURATION).n_steps  # every default scenario's episode length
     compute: dict[str, float] = {}
     for r in rows:  # policy_us: µs per step and row, the row's share of what its policy (or pool) spent
         compute[r["policy"]] = compute.get(r["policy"], 0.0) + r["policy_us"] * 1e-6 * steps * r["seeds"]
