@@ -4,13 +4,18 @@
 
 For each shipped agent named (default ``dagger``, ``residual-td3``): µs per call of the deterministic action on
 normalised stacked observations at batch sizes 2 (``mrdamper evaluate``'s default seeds) and 1024, both ways,
-their ratio, and the largest difference between the two actions.
+their ratio, and the largest difference between the two actions. Then the seconds ``AgentPolicy.load`` of those
+agents takes in a fresh process, from their folders as shipped (with ``actor.npz``) and from copies without it
+(the zip and SB3), and whether torch was imported.
 """
 
 from __future__ import annotations
 
 import argparse
+import shutil
+import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -29,6 +34,21 @@ def per_call_us(fn, obs: np.ndarray, repeats: int) -> float:
     for _ in range(repeats):
         fn(obs)
     return (time.perf_counter() - tic) / repeats * 1e6
+
+
+_LOAD = (
+    "import sys, time, gymnasium as gym, mr_env; from agents.policy import AgentPolicy; "
+    "env = gym.make('MRDamperForceTracking-v0', duration=0.01); t = time.perf_counter(); "
+    "[AgentPolicy.load(f, env) for f in sys.argv[1:]]; "
+    "print(time.perf_counter() - t, 'torch' in sys.modules)"
+)
+
+
+def load_seconds(folders: list[Path]) -> tuple[float, bool]:
+    """Seconds to load the agents in ``folders`` in a fresh process (imports included), and whether torch was."""
+    out = subprocess.run([sys.executable, "-c", _LOAD, *map(str, folders)], capture_output=True, text=True,
+                         check=True, cwd=Path(__file__).resolve().parents[1]).stdout.split()  # fmt: skip
+    return float(out[0]), out[1] == "True"
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -54,10 +74,20 @@ def main(argv: list[str] | None = None) -> int:
                          "max_abs_diff": diff})  # fmt: skip
             print(f"{name:14s} batch {n:5d}: SB3 predict {sb3:8.1f} µs, NumPy {ours:8.1f} µs "
                   f"(ratio {ours / sb3:.3f}), largest action difference {diff:.1e}")  # fmt: skip
+    names = args.agents.split(",")
+    with tempfile.TemporaryDirectory() as tmp:
+        bare = []
+        for name in names:  # the same agents without their actor file: loaded from the zip with SB3
+            shutil.copytree(TRAINED / name, Path(tmp) / name, ignore=shutil.ignore_patterns("actor.npz"))
+            bare.append(Path(tmp) / name)
+        loads = {"actor_file": load_seconds([TRAINED / n for n in names]), "zip": load_seconds(bare)}
+    for way, (seconds, torch) in loads.items():
+        print(f"load {', '.join(names)} in a fresh process from {way}: {seconds:.3f} s (torch imported: {torch})")
     if args.json:
         from mr_env.results import write_json
 
-        write_json(args.json, {"rows": rows, "repeats": args.repeats})
+        load = {way: {"seconds": s, "torch_imported": t} for way, (s, t) in loads.items()}
+        write_json(args.json, {"rows": rows, "repeats": args.repeats, "load": load})
     return 0
 
 
