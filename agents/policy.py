@@ -238,6 +238,18 @@ def read_actor(folder: str | Path, trust: bool = False) -> tuple[Any, ObsStats |
     read without pickle (:func:`mr_env.safety.read_npz`); None if there is none. A file written for another zip
     than the folder's is a ``ValueError``, or with ``trust`` (the zip may then be loaded instead) None and a
     warning. A file that is not an actor file is a ``ValueError`` that says so."""
+    found = read_actor_layers(folder, trust)
+    if found is None:
+        return None
+    steps, clip, stats, clip_obs, epsilon = found
+    return _act_function(steps, clip), stats, clip_obs, epsilon
+
+
+def read_actor_layers(
+    folder: str | Path, trust: bool = False
+) -> tuple[list[tuple[str, Any]], bool, ObsStats | None, float, float] | None:
+    """:func:`read_actor`'s file as its layers: ``(steps, clip, obs_rms, clip_obs, epsilon)``, ``steps`` a list of
+    ``("linear", (w (in, out), b))``, ``("relu", None)`` or ``("tanh", None)``."""
     from mr_env.safety import read_npz
 
     folder = Path(folder)
@@ -285,7 +297,7 @@ def read_actor(folder: str | Path, trust: bool = False) -> tuple[Any, ObsStats |
         warnings.warn(f"{path} was written for another {MODEL_FILE}: ignored (the agent loads from {MODEL_FILE}; "
                       f"{rewrite})", stacklevel=2)  # fmt: skip
         return None
-    return _act_function(steps, clip), stats, clip_obs, epsilon
+    return steps, clip, stats, clip_obs, epsilon
 
 
 class AgentPolicy:

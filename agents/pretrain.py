@@ -15,9 +15,8 @@
 3. **Observation statistics** are those of the demonstrations, written into VecNormalize and frozen for the
    fine-tuning (the network was fitted to them; drifting statistics would move its inputs).
 
-The fine-tuning that follows (:func:`make_callback`) keeps the actor frozen for ``critic_warmup``
-steps while the critic learns the pretrained policy's values, and adds a behaviour-cloning term on the
-aggregated demonstrations whose weight anneals linearly to 0 over ``bc_anneal`` steps.
+Every decision collected is also kept as a whole transition (s, a, r, s') (:class:`agents.finetune.Transitions`):
+the RL fine-tuning that follows (:mod:`agents.finetune`) seeds its learner with them.
 
 Why not the ``imitation`` library: it pins gymnasium~=0.29 and stable-baselines3~=2.2, which cannot be installed
 beside this project's gymnasium 1.x and SB3 2.3+; the pretraining step here is a few dozen lines on the SB3
@@ -27,7 +26,7 @@ policy itself.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 from typing import Any
 
 import numpy as np
@@ -121,6 +120,45 @@ def actor_parameters(model: Any) -> list[Any]:
     return params
 
 
+@dataclass
+class Demonstrations:
+    """What the pretraining collected, one row per decision: the stacked observation ``obs`` (raw, (m, d)), the
+    expert's ``labels`` (m, 1) there, and the whole transition — the action executed ``actions`` (m, 1), the
+    training reward ``rewards`` (m,), the next observation ``next_obs`` (m, d; at an episode's end its terminal
+    observation) and ``dones`` (m,; 1 where the episode terminated, 0 where it runs on or hit its time limit, so a
+    learner bootstraps there)."""
+
+    obs: np.ndarray
+    labels: np.ndarray
+    actions: np.ndarray
+    rewards: np.ndarray
+    next_obs: np.ndarray
+    dones: np.ndarray
+
+    def __post_init__(self) -> None:
+        m = len(self.obs)
+        shapes = {name: np.shape(getattr(self, name)) for name in ("labels", "actions", "rewards", "next_obs", "dones")}
+        expected = {"labels": (m, 1), "actions": (m, 1), "rewards": (m,), "next_obs": np.shape(self.obs),
+                    "dones": (m,)}  # fmt: skip
+        wrong = {k: v for k, v in shapes.items() if tuple(v) != tuple(expected[k])}
+        if np.ndim(self.obs) != 2 or wrong:
+            raise ValueError(
+                f"demonstrations of {m} rows with observations of shape {np.shape(self.obs)}: the fields must be "
+                f"labels/actions (m, 1), rewards/dones (m,), next_obs like obs; got {wrong}"
+            )
+
+    def __len__(self) -> int:
+        return len(self.obs)
+
+    def take(self, rows: np.ndarray) -> Demonstrations:
+        """The demonstrations at ``rows`` (indices or a mask)."""
+        return Demonstrations(*(getattr(self, f.name)[rows] for f in fields(self)))
+
+    @staticmethod
+    def concatenate(parts: list[Demonstrations]) -> Demonstrations:
+        return Demonstrations(*(np.concatenate([getattr(p, f.name) for p in parts]) for f in fields(Demonstrations)))
+
+
 def collect(
     env: Any,
     act: Any,
@@ -128,13 +166,15 @@ def collect(
     expert_share: float,
     settings: PretrainSettings,
     rng: np.random.Generator,
-) -> tuple[np.ndarray, np.ndarray]:
-    """(stacked observations, expert labels) at ``samples`` decisions of ``env`` (an AgentVecEnv with an
-    expert); a share ``expert_share`` of the rows is driven by the noisy expert, the rest by ``act(obs)``."""
+) -> Demonstrations:
+    """The demonstrations at ``samples`` decisions of ``env`` (an AgentVecEnv with an expert); a share
+    ``expert_share`` of the rows is driven by the noisy expert, the rest by ``act(obs)``."""
     n = env.num_envs
     steps = max(math.ceil(samples / n), 1)
-    xs = np.empty((steps, n, env.observation_space.shape[0]), dtype=np.float32)
-    ys = np.empty((steps, n, 1), dtype=np.float32)
+    d = env.observation_space.shape[0]
+    xs, nxt = (np.empty((steps, n, d), dtype=np.float32) for _ in range(2))
+    ys, acts = (np.empty((steps, n, 1), dtype=np.float32) for _ in range(2))
+    rews, dns = (np.zeros((steps, n), dtype=np.float32) for _ in range(2))
     expert_rows = (rng.random(n) < expert_share)[:, None]
     sigma = rng.uniform(0.0, settings.noise_std, (n, 1)) * expert_rows
     rho = math.exp(-env.ts * env.action_repeat / settings.noise_tau)
@@ -147,8 +187,14 @@ def collect(
         xs[k], ys[k] = obs, label
         a = label if expert_rows.all() else np.where(expert_rows, label, act(obs))
         noise = rho * noise + math.sqrt(1 - rho**2) * sigma * rng.standard_normal((n, 1))
-        obs, _, _, _ = env.step(np.clip(a + noise, -1.0, 1.0).astype(np.float32))
-    return xs.reshape(-1, xs.shape[-1]), ys.reshape(-1, 1)
+        acts[k] = np.clip(a + noise, -1.0, 1.0)
+        obs, rews[k], dones, infos = env.step(acts[k])
+        nxt[k] = obs
+        for i in np.flatnonzero(dones):  # the row was reset: its transition ends in the terminal observation
+            nxt[k, i] = infos[i]["terminal_observation"]
+            dns[k, i] = not infos[i].get("TimeLimit.truncated", False)
+    flat = (v.reshape(steps * n, *v.shape[2:]) for v in (xs, ys, acts, rews, nxt, dns))
+    return Demonstrations(*flat)
 
 
 def fit(model: Any, x: np.ndarray, y: np.ndarray, norm: Normalizer, settings: PretrainSettings, rng) -> float:
@@ -207,169 +253,31 @@ def pretrain(
     seed: int = 0,
     evaluate: Any | None = None,
     progress: bool = True,
-) -> tuple[Normalizer, np.ndarray, np.ndarray]:
+) -> tuple[Normalizer, Demonstrations]:
     """Behaviour cloning on the expert's noisy demonstrations, then ``settings.iterations`` DAgger rounds on
     ``env`` (an :class:`agents.envs.AgentVecEnv` with the expert). ``evaluate(norm)`` (optional) returns the
     closed-loop RMSE (N) after each round, logged in ``settings.log``. Returns the observation statistics and
-    the aggregated demonstrations (observations, labels)."""
+    the aggregated demonstrations."""
     from tqdm.auto import tqdm
 
     rng = np.random.default_rng(seed)
     rounds = settings.iterations + 1
     bar = tqdm(total=rounds, desc=f"pretraining on the {settings.expert}", disable=not progress, unit="round")
-    x, y = collect(env, None, settings.samples, 1.0, settings, rng)
-    norm = Normalizer(x.mean(axis=0), x.var(axis=0))
+    demos = collect(env, None, settings.samples, 1.0, settings, rng)
+    norm = Normalizer(demos.obs.mean(axis=0), demos.obs.var(axis=0))
     for j in range(rounds):
         if j:
             share = settings.beta**j
-            xj, yj = collect(env, agent_actor(model, norm), settings.samples, share, settings, rng)
-            x, y = np.concatenate([x, xj]), np.concatenate([y, yj])
-            if len(x) > settings.max_samples:  # keep a uniform subsample of the aggregate
-                keep = np.sort(rng.choice(len(x), settings.max_samples, replace=False))
-                x, y = x[keep], y[keep]
-        loss = fit(model, x, y, norm, settings, rng)
-        entry = {"round": j, "samples": len(x), "loss": loss}
+            demos = Demonstrations.concatenate([demos, collect(env, agent_actor(model, norm), settings.samples,
+                                                               share, settings, rng)])  # fmt: skip
+            if len(demos) > settings.max_samples:  # keep a uniform subsample of the aggregate
+                demos = demos.take(np.sort(rng.choice(len(demos), settings.max_samples, replace=False)))
+        loss = fit(model, demos.obs, demos.labels, norm, settings, rng)
+        entry = {"round": j, "samples": len(demos), "loss": loss}
         if evaluate is not None:
             entry["rmse"] = float(evaluate(norm))
         settings.log.append(entry)
         bar.set_postfix({k: f"{v:.3g}" for k, v in entry.items() if k != "round"})
         bar.update()
     bar.close()
-    return norm, x, y
-
-
-def bc_schedule(t: int, weight: float, anneal: int) -> float:
-    """The BC term's weight ``t`` steps after the critic's warm-up ended: ``weight`` (also before), falling
-    linearly to 0 over ``anneal`` steps; ``anneal = 0`` keeps it constant."""
-    if anneal <= 0 or t <= 0:
-        return float(weight)
-    return float(weight) * max(0.0, 1.0 - t / anneal)
-
-
-def make_callback(model: Any, x: np.ndarray, y: np.ndarray, norm: Normalizer, critic_warmup: int, bc_weight: float,
-                  bc_anneal: int, batch_size: int = 256, steps_per_rollout: int | None = None) -> Any:  # fmt: skip
-    """The fine-tuning callback (for the algorithms but TD3, which has :func:`td3_bc_class`): the actor frozen for
-    ``critic_warmup`` steps, then a behaviour-cloning term of weight :func:`bc_schedule` on the demonstrations,
-    ``steps_per_rollout`` gradient steps after each rollout (default: the algorithm's own count)."""
-    import torch
-    from stable_baselines3.common.callbacks import BaseCallback
-
-    params = actor_parameters(model)
-    xt, yt = torch.as_tensor(norm(x)), torch.as_tensor(y)
-    if steps_per_rollout is None:
-        if hasattr(model, "gradient_steps"):
-            steps_per_rollout = max(int(model.gradient_steps), 1)
-        else:  # PPO: one BC step per minibatch
-            steps_per_rollout = max(model.n_epochs * model.n_steps * model.n_envs // model.batch_size, 1)
-
-    class _Callback(BaseCallback):
-        def __init__(self) -> None:
-            super().__init__()
-            self.frozen = False
-            self.opt = torch.optim.Adam(params, lr=float(model.lr_schedule(1.0)))
-            self.gen = torch.Generator().manual_seed(int(model.seed or 0))
-
-        def _set_frozen(self, frozen: bool) -> None:
-            if frozen != self.frozen:
-                for p in params:
-                    p.requires_grad_(not frozen)
-                self.frozen = frozen
-
-        def _on_training_start(self) -> None:
-            self._set_frozen(critic_warmup > 0)
-
-        def _on_step(self) -> bool:
-            self._set_frozen(self.num_timesteps < critic_warmup)
-            return True
-
-        def _on_rollout_end(self) -> None:
-            t = self.num_timesteps - critic_warmup
-            w = bc_schedule(t, bc_weight, bc_anneal)
-            if t < 0 or w <= 0.0:
-                return
-            policy = model.policy
-            for _ in range(steps_per_rollout):
-                idx = torch.randint(len(xt), (batch_size,), generator=self.gen)
-                loss = w * bc_loss(policy, xt[idx], yt[idx])
-                self.opt.zero_grad()
-                loss.backward()
-                self.opt.step()
-            self.logger.record("train/bc_weight", w)
-            self.logger.record("train/bc_loss", float(loss.detach()) / w)
-
-        def _on_training_end(self) -> None:
-            self._set_frozen(False)
-
-    return _Callback()
-
-
-def td3_bc_class() -> type:
-    """TD3 whose actor loss keeps the demonstrations (TD3+BC, Fujimoto & Gu 2021), for fine-tuning a pretrained
-    agent: ``-λ Q(s, π(s)) + w(t) · |π(x) − y|²`` with λ = ``alpha`` / mean |Q| (so the two terms are of one
-    scale whatever the reward's), (x, y) drawn from the demonstrations, ``w(t)`` from :meth:`bc_weight`; the actor
-    is not updated before ``critic_warmup`` steps. The model saves and loads as a plain TD3 (same networks)."""
-    import torch as th
-    import torch.nn.functional as F
-    from stable_baselines3 import TD3
-    from stable_baselines3.common.utils import polyak_update
-
-    class TD3BC(TD3):
-        demo_x: Any = None
-        demo_y: Any = None
-        alpha: float = 2.5
-        critic_warmup: int = 0
-        bc_start: float = 1.0
-        bc_anneal: int = 0
-
-        def set_demonstrations(self, x: np.ndarray, y: np.ndarray, norm: Normalizer, alpha: float,
-                               critic_warmup: int, bc_weight: float, bc_anneal: int) -> None:  # fmt: skip
-            self.demo_x, self.demo_y = th.as_tensor(norm(x)), th.as_tensor(y)
-            self.alpha, self.critic_warmup = float(alpha), int(critic_warmup)
-            self.bc_start, self.bc_anneal = float(bc_weight), int(bc_anneal)
-
-        def bc_weight(self) -> float:
-            """The BC term's weight now (:func:`bc_schedule`)."""
-            return bc_schedule(self.num_timesteps - self.critic_warmup, self.bc_start, self.bc_anneal)
-
-        def train(self, gradient_steps: int, batch_size: int = 100) -> None:  # SB3's TD3.train, actor loss changed
-            self.policy.set_training_mode(True)
-            self._update_learning_rate([self.actor.optimizer, self.critic.optimizer])
-            actor_losses, critic_losses = [], []
-            update_actor = self.num_timesteps >= self.critic_warmup
-            w = self.bc_weight()
-            for _ in range(gradient_steps):
-                self._n_updates += 1
-                data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)
-                with th.no_grad():
-                    noise = data.actions.clone().data.normal_(0, self.target_policy_noise)
-                    noise = noise.clamp(-self.target_noise_clip, self.target_noise_clip)
-                    next_actions = (self.actor_target(data.next_observations) + noise).clamp(-1, 1)
-                    next_q = th.cat(self.critic_target(data.next_observations, next_actions), dim=1)
-                    next_q, _ = th.min(next_q, dim=1, keepdim=True)
-                    target_q = data.rewards + (1 - data.dones) * self.gamma * next_q
-                current_q = self.critic(data.observations, data.actions)
-                critic_loss = sum(F.mse_loss(q, target_q) for q in current_q)
-                critic_losses.append(critic_loss.item())
-                self.critic.optimizer.zero_grad()
-                critic_loss.backward()
-                self.critic.optimizer.step()
-                if update_actor and self._n_updates % self.policy_delay == 0:
-                    q = self.critic.q1_forward(data.observations, self.actor(data.observations))
-                    actor_loss = -(self.alpha / q.abs().mean().detach().clamp_min(1e-8)) * q.mean()
-                    if w > 0 and self.demo_x is not None:
-                        idx = th.randint(len(self.demo_x), (batch_size,))
-                        actor_loss = actor_loss + w * bc_loss(self.policy, self.demo_x[idx], self.demo_y[idx])
-                    actor_losses.append(actor_loss.item())
-                    self.actor.optimizer.zero_grad()
-                    actor_loss.backward()
-                    self.actor.optimizer.step()
-                if self._n_updates % self.policy_delay == 0:
-                    polyak_update(self.critic.parameters(), self.critic_target.parameters(), self.tau)
-                    polyak_update(self.actor.parameters(), self.actor_target.parameters(), self.tau)
-            self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
-            self.logger.record("train/bc_weight", w)
-            if actor_losses:
-                self.logger.record("train/actor_loss", np.mean(actor_losses))
-            self.logger.record("train/critic_loss", np.mean(critic_losses))
-
-    return TD3BC
+    return norm, demos

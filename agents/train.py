@@ -81,7 +81,13 @@ from mr_env.safety import mask_credentials
 
 HYPERPARAMS = Path(__file__).resolve().parent / "hyperparams"
 #: rl-zoo3 keys the trainer reads itself (the rest go to the algorithm)
-ZOO_KEYS = ("n_timesteps", "policy", "n_envs", "normalize", "policy_kwargs", "frame_stack", "noise_type", "noise_std")
+ZOO_KEYS = (
+    "n_timesteps", "policy", "n_envs", "normalize", "policy_kwargs", "frame_stack", "noise_type", "noise_std",
+    "noise_tau",
+)  # fmt: skip
+#: ``noise_type`` values: rl-zoo3's white Gaussian, or noise correlated over ``noise_tau`` seconds
+#: (:func:`agents.finetune.correlated_noise_class`)
+NOISE_TYPES = ("normal", "correlated")
 #: rl-zoo3 keys the trainer does not support
 UNSUPPORTED_ZOO_KEYS = ("env_wrapper", "vec_env_wrapper", "callback", "n_eval_envs")
 #: the periodic evaluation's scenario (reachable reference: the RMSE is the controller's), on the training plant
@@ -192,14 +198,29 @@ def parse_setting(text: Any, what: str) -> Any:
         raise ValueError(too_deep) from None
 
 
-def split_hyperparams(cls: Any, hp: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
-    """(the trainer's settings, the algorithm's keyword arguments); an unknown key is a ``ValueError``."""
+def accepted_arguments(cls: Any) -> set[str]:
+    """The keyword arguments the algorithm class takes (but the policy and the env)."""
+    return set(inspect.signature(cls.__init__).parameters) - {"self", "policy", "env"}
+
+
+def policy_class(name: str) -> Any:
+    """The ``policy`` a YAML names: SB3's own by its name, or one of :data:`agents.finetune.POLICIES`."""
+    from agents.finetune import POLICIES
+
+    return POLICIES[name]() if name in POLICIES else name
+
+
+def split_hyperparams(
+    cls: Any, hp: dict[str, Any], decision_period: float = 1e-4
+) -> tuple[dict[str, Any], dict[str, Any]]:
+    """(the trainer's settings, the algorithm's keyword arguments); an unknown key is a ``ValueError``.
+    ``decision_period`` (s) is the agent's, the time step of a correlated exploration noise."""
     bad = [k for k in hp if k in UNSUPPORTED_ZOO_KEYS]
     if bad:
         raise ValueError(f"hyperparameters {bad} are not supported by mrdamper train")
     ours = {k: hp[k] for k in ZOO_KEYS if k in hp}
     algo_kwargs = {k: v for k, v in hp.items() if k not in ZOO_KEYS}
-    accepted = set(inspect.signature(cls.__init__).parameters) - {"self", "policy", "env"}
+    accepted = accepted_arguments(cls)
     unknown = sorted(set(algo_kwargs) - accepted)
     if unknown:
         raise ValueError(
@@ -209,12 +230,20 @@ def split_hyperparams(cls: Any, hp: dict[str, Any]) -> tuple[dict[str, Any], dic
     if "policy_kwargs" in ours:
         algo_kwargs["policy_kwargs"] = parse_setting(ours["policy_kwargs"], "policy_kwargs")
     if "noise_type" in ours:  # rl-zoo3's action noise of the off-policy algorithms
-        if ours["noise_type"] != "normal" or "action_noise" not in accepted:
-            raise ValueError(f"noise_type {ours['noise_type']!r}: only 'normal' for an off-policy algorithm")
-        from stable_baselines3.common.noise import NormalActionNoise
-
+        if ours["noise_type"] not in NOISE_TYPES or "action_noise" not in accepted:
+            raise ValueError(
+                f"noise_type {ours['noise_type']!r}: one of {', '.join(NOISE_TYPES)}, for an off-policy algorithm"
+            )
         sigma = float(ours.get("noise_std", 0.1))
-        algo_kwargs["action_noise"] = NormalActionNoise(np.zeros(1), np.full(1, sigma))
+        if ours["noise_type"] == "correlated":
+            from agents.finetune import COIL_TIME_CONSTANT, correlated_noise_class
+
+            tau = float(ours.get("noise_tau", COIL_TIME_CONSTANT))
+            algo_kwargs["action_noise"] = correlated_noise_class()(sigma, tau, decision_period)
+        else:
+            from stable_baselines3.common.noise import NormalActionNoise
+
+            algo_kwargs["action_noise"] = NormalActionNoise(np.zeros(1), np.full(1, sigma))
     return ours, algo_kwargs
 
 
@@ -293,6 +322,21 @@ def resume_source(out: Path) -> tuple[Path, dict[str, Any]]:
     return folder, meta
 
 
+def init_source(folder: Path) -> dict[str, Any]:
+    """The ``agent.json`` of the agent ``--init-from`` starts at; a ``ValueError`` unless it is a pure TD3 agent of
+    this env's version."""
+    path = Path(folder) / META_FILE
+    try:
+        meta = json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        raise ValueError(f"--init-from: {folder} is not an agent folder ({exc})") from None
+    if not isinstance(meta, dict) or meta.get("algo") != "td3" or meta.get("residual", "none") != "none":
+        raise ValueError(f"--init-from: {folder} must hold a pure TD3 agent (agent.json's algo td3, no residual)")
+    if trained_env_id(meta) != ENV_ID:
+        raise ValueError(f"--init-from: {folder} was trained on {trained_env_id(meta)}, not {ENV_ID}")
+    return meta
+
+
 def _torch_threads() -> int:
     import torch
 
@@ -361,15 +405,25 @@ def train(
         args.pretrain = "none"  # the demonstrations are not kept: a resumed run fine-tunes without the BC term
         if previous.get("history_rate", "decision") != "env":
             raise ValueError(f"--resume: {args.out} was trained before the env-rate history; train it anew")
+    start = init_source(args.init_from) if getattr(args, "init_from", None) is not None else {}
+    if start:  # the clone's observation and decision rate: its network was fitted to them
+        args = copy.copy(args)
+        args.action_repeat, args.history = start["action_repeat"], start.get("history", 1)
+        args.history_stride = start.get("history_stride", 1)
+        args.history_encoding = start.get("history_encoding", "raw")
+    # --env-kwargs: one configuration (a JSON object), or a mix of them (a list) sharing the rows
+    mix = [dict(c) for c in args.env_kwargs] if isinstance(args.env_kwargs, list) else None
+    if getattr(args, "duration", None) is not None:  # --duration: every configuration's episodes
+        mix = [{**c, "duration": args.duration} for c in mix] if mix else None
+        args = copy.copy(args)
+        args.env_kwargs = mix if mix else {**args.env_kwargs, "duration": args.duration}
+    env_kwargs: Any = [training_env_kwargs(**c) for c in mix] if mix else training_env_kwargs(**args.env_kwargs)
+    first = env_kwargs[0] if mix else env_kwargs  # the periodic evaluation runs on its plant
     hp = {**load_hyperparams(args.algo, args.config), **(overrides or {})}
-    ours, algo_kwargs = split_hyperparams(cls, hp)
+    ours, algo_kwargs = split_hyperparams(cls, hp, args.action_repeat * float(first.get("ts", 1e-4)))
     history = args.history if getattr(args, "history", None) is not None else int(ours.get("frame_stack", 1))
     n_envs = args.n_envs or int(ours.get("n_envs", 8))
     timesteps = args.timesteps if args.timesteps is not None else int(float(ours.get("n_timesteps", 1e5)))
-    # --env-kwargs: one configuration (a JSON object), or a mix of them (a list) sharing the rows
-    mix = [dict(c) for c in args.env_kwargs] if isinstance(args.env_kwargs, list) else None
-    env_kwargs: Any = [training_env_kwargs(**c) for c in mix] if mix else training_env_kwargs(**args.env_kwargs)
-    first = env_kwargs[0] if mix else env_kwargs  # the periodic evaluation runs on its plant
     eval_kwargs = {**EVAL_ENV_KWARGS, "plant": first["plant"]}
     if "current_max" in first:
         eval_kwargs["current_max"] = first["current_max"]
@@ -427,12 +481,16 @@ def train(
         except ImportError:
             pass
         if pretraining != "none" and args.algo == "td3":
-            from agents.pretrain import td3_bc_class
+            from agents.finetune import td3_bc_class
 
             cls = td3_bc_class()  # saves and loads as TD3
+        if pretraining != "none" and "replay_buffer_class" in accepted_arguments(cls) and args.demo_ratio > 0:
+            from agents.finetune import demo_replay_buffer_class
+
+            algo_kwargs["replay_buffer_class"] = demo_replay_buffer_class()  # the demonstrations seed the learner
         if pretraining != "none" and not isinstance(env, VecNormalize):  # the demonstrations' statistics go here
             env = VecNormalize(env, norm_obs=True, norm_reward=False)
-        policy = ours.get("policy", "MlpPolicy")
+        policy = policy_class(ours.get("policy", "MlpPolicy"))
         model = cls(policy, env, seed=args.seed, device="cpu", verbose=0, tensorboard_log=tb, **algo_kwargs)
         if args.residual != "none":
             zero_output_layer(model)
@@ -440,7 +498,8 @@ def train(
     callbacks: list[Any] = []
     settings = None
     if pretraining != "none":
-        from agents.pretrain import PretrainSettings, make_callback, pretrain
+        from agents.finetune import make_callback
+        from agents.pretrain import PretrainSettings, pretrain
 
         settings = PretrainSettings(
             expert=pretraining, iterations=args.pretrain_iterations, samples=args.pretrain_samples,
@@ -448,7 +507,7 @@ def train(
         )  # fmt: skip
         demo_env = make_training_env(
             n_envs, args.seed + 100_003, "none", args.action_repeat, history=history, mix=mix, expert=pretraining,
-            **history_kw, **({} if mix else env_kwargs),
+            reward=reward, **history_kw, **({} if mix else env_kwargs),
         )  # fmt: skip
 
         def closed_loop(norm: Any) -> float:
@@ -458,20 +517,34 @@ def train(
             ]
 
         tic = time.time()
-        norm, demo_x, demo_y = pretrain(model, demo_env, settings, args.seed, closed_loop, args.progress)
+        if args.init_from is not None:  # the clone exists: its actor, and demonstrations around it
+            from agents.finetune import init_actor
+            from agents.pretrain import agent_actor, collect
+
+            norm = init_actor(model, args.init_from)
+            demos = collect(demo_env, agent_actor(model, norm), settings.samples, settings.beta, settings,
+                            np.random.default_rng(args.seed))  # fmt: skip
+        else:
+            norm, demos = pretrain(model, demo_env, settings, args.seed, closed_loop, args.progress)
         demo_env.close()
-        pretrain_time = time.time() - tic
         # the network was fitted to the demonstrations' statistics: keep them (and no running reward scale)
-        env.obs_rms.mean, env.obs_rms.var, env.obs_rms.count = norm.mean, norm.var, float(len(demo_x))
+        env.obs_rms.mean, env.obs_rms.var, env.obs_rms.count = norm.mean, norm.var, float(len(demos))
         env.training = False
+        if hasattr(model.replay_buffer, "set_demonstrations"):
+            model.replay_buffer.set_demonstrations(demos, args.demo_ratio)
         if hasattr(model, "set_demonstrations"):  # TD3+BC: the BC term inside the actor loss
             model.set_demonstrations(
-                demo_x, demo_y, norm, args.td3bc_alpha, args.critic_warmup, args.bc_weight, args.bc_anneal
+                demos.obs, demos.labels, norm, args.td3bc_alpha, args.critic_warmup, args.bc_weight, args.bc_anneal
             )
         else:
             callbacks.append(
-                make_callback(model, demo_x, demo_y, norm, args.critic_warmup, args.bc_weight, args.bc_anneal)
+                make_callback(model, demos.obs, demos.labels, norm, args.critic_warmup, args.bc_weight, args.bc_anneal)
             )
+        if args.critic_pretrain_steps:
+            if not hasattr(model, "pretrain_critic"):
+                raise ValueError("--critic-pretrain-steps: only TD3 (--algo td3) pretrains its critic offline")
+            critic_log = model.pretrain_critic(args.critic_pretrain_steps, progress=args.progress)
+        pretrain_time = time.time() - tic
     argv = getattr(args, "_argv", None) or sys.argv[1:]
     command = "mrdamper " + " ".join(shlex.quote(a) for a in argv) if argv[:1] == ["train"] else "mrdamper train"
     command = mask_credentials(command)  # agent.json never holds a password
@@ -556,10 +629,17 @@ def train(
         def _on_step(self) -> bool:
             return stop.signum is None
 
+    if start:  # what the clone cost counts in this agent's
+        meta["init_from"] = {
+            "folder": str(args.init_from), "command": start.get("command"), "wall_time_s": start.get("wall_time_s"),
+            "cpu_time_s": start.get("cpu_time_s"),
+        }  # fmt: skip
     if settings is not None:
         meta["pretraining"] = {
             **settings.describe(), "wall_time_s": round(pretrain_time, 1), "critic_warmup": args.critic_warmup,
-            "bc_weight": args.bc_weight, "bc_anneal": args.bc_anneal,
+            "bc_weight": args.bc_weight, "bc_anneal": args.bc_anneal, "demo_ratio": args.demo_ratio,
+            "critic_pretrain_steps": args.critic_pretrain_steps,
+            **({"critic_pretrain_loss": critic_log} if args.critic_pretrain_steps else {}),
             **({"td3bc_alpha": args.td3bc_alpha} if args.algo == "td3" else {}),
         }  # fmt: skip
     if args.resume and (source / RNG_FILE).is_file():
@@ -584,6 +664,8 @@ def train(
     meta["wall_time_s"] = wall_time()
     # the process's CPU time (s, with a resumed run's before it): the cost where the wall time counts other jobs
     meta["cpu_time_s"] = round(time.process_time() + float(previous.get("cpu_time_s", 0.0)), 1)
+    if start:  # the whole recipe's: the clone's training and this run's
+        meta["wall_time_total_s"] = round(meta["wall_time_s"] + float(start.get("wall_time_s") or 0.0), 1)
     with atomic_path(out / MODEL_FILE) as tmp:  # TD3+BC's demonstrations stay out of the zip
         model.save(tmp, exclude=[a for a in EXCLUDE if hasattr(model, a)])
     stats = _stats(env)
@@ -707,6 +789,27 @@ def add_training_arguments(parser: argparse.ArgumentParser) -> None:
         "--td3bc-alpha", type=float, default=2.5, help="TD3+BC's α: the Q term's weight against the BC term's"
     )
     parser.add_argument(
+        "--demo-ratio",
+        type=float,
+        default=0.5,
+        help="share of every off-policy batch drawn from the pretraining's transitions (RLPD: 0.5; 0: none)",
+    )
+    parser.add_argument(
+        "--critic-pretrain-steps",
+        type=int,
+        default=0,
+        help="TD3: critic updates on the demonstrations, actor frozen, before the first step online (default 0)",
+    )
+    parser.add_argument(
+        "--init-from",
+        type=Path,
+        help="fine-tune the pure TD3 agent in this folder (its actor.npz, no pickle) instead of cloning anew; "
+        "--pretrain names the expert whose demonstrations seed the learner",
+    )
+    parser.add_argument(
+        "--duration", type=float, help="episode length of every training configuration, s (default: theirs, 0.5 s)"
+    )
+    parser.add_argument(
         "--env-kwargs",
         type=_env_kwargs,
         default={},
@@ -732,7 +835,7 @@ def check_training_arguments(args: argparse.Namespace) -> None:
         least = 0 if name == "timesteps" and args.pretrain != "none" else 1  # pretraining alone: 0 RL steps
         if value is not None and value < least:
             raise SystemExit(f"--{name.replace('_', '-')} must be at least {least}")
-    for name in ("pretrain_iterations", "critic_warmup", "bc_anneal", "keep_checkpoints"):
+    for name in ("pretrain_iterations", "critic_warmup", "bc_anneal", "keep_checkpoints", "critic_pretrain_steps"):
         if getattr(args, name) < 0:
             raise SystemExit(f"--{name.replace('_', '-')} must be at least 0")
     for name in ("pretrain_samples", "pretrain_epochs"):
@@ -742,6 +845,14 @@ def check_training_arguments(args: argparse.Namespace) -> None:
         raise SystemExit("--bc-weight must be a finite number >= 0")
     if args.horizon is not None and not args.horizon > 0:
         raise SystemExit("--horizon must be a positive number of seconds")
+    if not 0.0 <= args.demo_ratio <= 1.0:
+        raise SystemExit(f"--demo-ratio must lie in [0, 1], got {args.demo_ratio}")
+    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
+        raise SystemExit(f"--duration must be a positive number of seconds, got {args.duration}")
+    if args.init_from is not None and (args.pretrain == "none" or getattr(args, "resume", False)):
+        raise SystemExit("--init-from needs --pretrain EXPERT (its demonstrations seed the learner), not --resume")
+    if args.critic_pretrain_steps and args.pretrain == "none":
+        raise SystemExit("--critic-pretrain-steps needs --pretrain: the critic pretrains on its demonstrations")
 
 
 def run(args: argparse.Namespace) -> int:

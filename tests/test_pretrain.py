@@ -13,7 +13,8 @@ import pytest
 import mr_env
 from agents.envs import make_training_env, training_env_kwargs
 from agents.policy import AgentPolicy, algorithm
-from agents.pretrain import Normalizer, PretrainSettings, collect, fit, make_callback
+from agents.finetune import make_callback
+from agents.pretrain import Normalizer, PretrainSettings, collect, fit
 from agents.residual import make_base
 from agents.reward import RewardTransform
 from mrdamper.cli import main
@@ -51,7 +52,8 @@ def test_expert_labels_are_the_cascade_in_closed_loop():
     """Driven by its own labels (no noise), the demonstration env is the cascade's closed loop."""
     env = make_training_env(1, 5, history=2, expert="cascade", **KW)
     settings = PretrainSettings(noise_std=0.0)
-    x, y = collect(env, None, 40, 1.0, settings, np.random.default_rng(0))
+    demos = collect(env, None, 40, 1.0, settings, np.random.default_rng(0))
+    x, y = demos.obs, demos.labels
     single = gym.make(ENV_ID, **training_env_kwargs(**KW))
     cascade = make_base("cascade", single)
     obs, _ = single.reset(seed=5)
@@ -87,7 +89,8 @@ def test_behaviour_cloning_fits_the_labels():
     from stable_baselines3 import TD3
 
     env = make_training_env(4, 1, history=4, history_encoding="diff", expert="cascade", **KW)
-    x, y = collect(env, None, 2000, 1.0, PretrainSettings(), np.random.default_rng(0))
+    demos = collect(env, None, 2000, 1.0, PretrainSettings(), np.random.default_rng(0))
+    x, y = demos.obs, demos.labels
     model = TD3("MlpPolicy", env, seed=0, device="cpu", learning_starts=10**9)
     norm = Normalizer(x.mean(axis=0), x.var(axis=0))
     import torch
@@ -181,7 +184,7 @@ def test_crossq_and_recurrent_ppo_train_and_run(tmp_path, algo):
 
 
 def test_bc_schedule():
-    from agents.pretrain import bc_schedule
+    from agents.finetune import bc_schedule
 
     assert bc_schedule(-5, 2.0, 100) == 2.0 and bc_schedule(0, 2.0, 100) == 2.0
     assert bc_schedule(50, 2.0, 100) == pytest.approx(1.0) and bc_schedule(500, 2.0, 100) == 0.0
@@ -191,7 +194,7 @@ def test_bc_schedule():
 def test_td3_bc_keeps_the_actor_during_warmup_then_clones_the_demonstrations():
     import torch
 
-    from agents.pretrain import td3_bc_class
+    from agents.finetune import td3_bc_class
 
     env = make_training_env(2, 1, **KW)
     rng = np.random.default_rng(0)
