@@ -41,7 +41,7 @@ from pathlib import Path
 from typing import Any
 
 from agents.policy import ALGORITHMS
-from agents.train import add_training_arguments, check_training_arguments
+from agents.train import add_training_arguments, check_training_arguments, resolve_defaults
 from mr_env.safety import mask_credentials
 
 #: the environment variable that gives the Optuna storage when ``--storage`` is not on the command line
@@ -246,6 +246,7 @@ def run(args: argparse.Namespace) -> int:
             raise SystemExit(f"--{name.replace('_', '-')} must be at least 1")
     if args.retries < 0:
         raise SystemExit("--retries must be at least 0")
+    resolve_defaults(args)
     check_training_arguments(args)
     try:
         sweep(args)

@@ -717,8 +717,45 @@ def _env_kwargs(text: str) -> dict[str, Any] | list[dict[str, Any]]:
     return value
 
 
+#: what ``mrdamper train`` trains without ``--algo`` (and without ``--residual``): the best pure-agent recipe measured
+#: on v1 (docs/rl.md, "The shipped agents": behaviour cloning + 5 DAgger rounds on the cascade, 16 samples of
+#: history at 10 kHz, both plants, reachable and the paper's references); each setting given on the command line
+#: replaces its value here
+RECIPE: dict[str, Any] = {
+    "algo": "td3", "config": HYPERPARAMS / "td3-bc.yml", "pretrain": "cascade", "pretrain_iterations": 5,
+    "pretrain_epochs": 3, "action_repeat": 1, "history": 16, "history_encoding": "diff", "timesteps": 0,
+    "env_kwargs": "coverage",
+}  # fmt: skip
+#: the same settings' defaults with ``--algo`` (a run of one's own: nothing added)
+PLAIN_DEFAULTS: dict[str, Any] = {
+    "pretrain": "none", "pretrain_iterations": 4, "pretrain_epochs": 2, "action_repeat": 5, "history_encoding": "raw",
+    "env_kwargs": {},
+}  # fmt: skip
+
+
+def resolve_defaults(args: argparse.Namespace) -> argparse.Namespace:
+    """Fill the settings the command line left out (None): :data:`RECIPE`'s without ``--algo`` (TD3, with a
+    residual base the plain defaults), else :data:`PLAIN_DEFAULTS`. Returns ``args``, changed in place."""
+    recipe = getattr(args, "algo", None) is None and getattr(args, "residual", "none") == "none"
+    if getattr(args, "algo", None) is None:
+        args.algo = "td3"
+    for name, value in (RECIPE if recipe else PLAIN_DEFAULTS).items():
+        if getattr(args, name, None) is None:
+            setattr(args, name, _env_kwargs(value) if name == "env_kwargs" and isinstance(value, str) else value)
+    for name, value in PLAIN_DEFAULTS.items():  # what the recipe leaves (a residual run without --algo)
+        if getattr(args, name, None) is None:
+            setattr(args, name, value)
+    return args
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--algo", required=True, type=str.lower, choices=ALGORITHMS, help="the algorithm")
+    parser.add_argument(
+        "--algo",
+        type=str.lower,
+        choices=ALGORITHMS,
+        help="the algorithm; without it, the default recipe (agents.train.RECIPE: TD3 cloned from the cascade "
+        "with DAgger, 16 samples of history at 10 kHz, both plants; about 17 min on 2 cores)",
+    )
     parser.add_argument("--config", type=Path, help="rl-zoo3 hyperparameter YAML (default agents/hyperparams/ALGO.yml)")
     parser.add_argument("--out", type=Path, required=True, help="output folder")
     parser.add_argument(
@@ -748,7 +785,9 @@ def add_training_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--seed", type=int, default=0, help="seed of the run (default 0)")
     parser.add_argument("--n-envs", type=int, help="rows of the vector env (default: the YAML's n_envs)")
-    parser.add_argument("--action-repeat", type=int, default=5, help="env steps per agent action (default 5)")
+    parser.add_argument(
+        "--action-repeat", type=int, help="env steps per agent action (default 5; the default recipe's: 1)"
+    )
     parser.add_argument("--horizon", type=float, help="set γ for a horizon of this many seconds (e.g. 0.02)")
     parser.add_argument(
         "--history", type=int, help="observations the agent sees at once (default: the YAML's frame_stack, or 1)"
@@ -759,8 +798,8 @@ def add_training_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--history-encoding",
         choices=ENCODINGS,
-        default="raw",
-        help="'raw' observations, or 'diff': the newest and the differences between successive ones",
+        help="'raw' observations (default), or 'diff': the newest and the differences between successive ones "
+        "(the default recipe's)",
     )
     parser.add_argument(
         "--reward",
@@ -772,12 +811,16 @@ def add_training_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--pretrain",
         choices=("none", *EXPERTS),
-        default="none",
-        help="behaviour cloning + DAgger on this expert's labels before RL (agents.pretrain)",
+        help="behaviour cloning + DAgger on this expert's labels before RL (agents.pretrain; default none, the "
+        "default recipe's: cascade)",
     )
-    parser.add_argument("--pretrain-iterations", type=int, default=4, help="DAgger rounds after the first fit")
+    parser.add_argument(
+        "--pretrain-iterations", type=int, help="DAgger rounds after the first fit (default 4; the recipe's: 5)"
+    )
     parser.add_argument("--pretrain-samples", type=int, default=300_000, help="agent decisions collected per round")
-    parser.add_argument("--pretrain-epochs", type=int, default=2, help="passes over the aggregate per round")
+    parser.add_argument(
+        "--pretrain-epochs", type=int, help="passes over the aggregate per round (default 2; the recipe's: 3)"
+    )
     parser.add_argument(
         "--critic-warmup", type=int, default=0, help="steps of fine-tuning with the pretrained actor frozen"
     )
@@ -812,9 +855,9 @@ def add_training_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--env-kwargs",
         type=_env_kwargs,
-        default={},
         help="JSON overrides of the training env; a list of objects is a mix sharing the rows; or a named mix: "
-        "coverage (both plants, reachable and the paper's sine references), rig-mismatch (rigs, perturbed rigs)",
+        "coverage (both plants, reachable and the paper's sine references; the default recipe's), rig-mismatch "
+        "(rigs, perturbed rigs)",
     )
     parser.add_argument("--eval-freq", type=int, default=20000, help="agent steps between evaluations")
     parser.add_argument("--eval-seeds", type=int, default=2, help="episodes per evaluation (fixed seeds)")
@@ -856,6 +899,7 @@ def check_training_arguments(args: argparse.Namespace) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    resolve_defaults(args)
     check_training_arguments(args)
     try:
         train(args)

@@ -290,3 +290,31 @@ def test_shipping_keeps_the_actions_and_drops_what_only_training_needs(tmp_path)
         ship_main([str(run), "../x", "--dest", str(tmp_path / "trained")])
     with pytest.raises(SystemExit):
         ship_main([])  # RUN and NAME, or --actor-files
+
+
+def test_train_without_algo_trains_the_default_recipe(tmp_path):
+    """A bare ``mrdamper train`` is the shipped pure agent's recipe (agents.train.RECIPE); what the command line
+    gives replaces the recipe's value; with --algo the plain defaults stay."""
+    from agents.train import RECIPE
+
+    out = tmp_path / "recipe"
+    argv = ["train", "--out", str(out), "--n-envs", "4", "--duration", "0.01", "--pretrain-samples", "200",
+            "--pretrain-iterations", "0", "--pretrain-epochs", "1", "--eval-freq", "256", "--eval-seeds", "1",
+            "--threads", "1", "--no-progress"]  # fmt: skip
+    assert main(argv) == 0
+    meta = json.loads((out / "agent.json").read_text())
+    assert meta["algo"] == RECIPE["algo"] == "td3" and meta["timesteps"] == 0
+    assert (meta["history"], meta["history_encoding"], meta["action_repeat"]) == (16, "diff", 1)
+    assert meta["pretraining"]["expert"] == "cascade" and meta["pretraining"]["iterations"] == 0
+    assert [(c["plant"], c["reference"]) for c in meta["env_kwargs"]] == [
+        ("hammerstein", "reachable"),
+        ("rig", "reachable"),
+        ("hammerstein", "sine"),
+        ("rig", "sine"),
+    ]  # the coverage mix
+    assert meta["hyperparameters"]["policy_kwargs"] == "dict(net_arch=[256, 256])"  # td3-bc.yml's
+    plain = tmp_path / "plain"
+    assert main(["train", "--algo", "td3", "--timesteps", "64", *TINY, "--out", str(plain), "--no-progress"]) == 0
+    meta = json.loads((plain / "agent.json").read_text())
+    assert (meta["history"], meta["history_encoding"], meta["action_repeat"]) == (1, "raw", 5)
+    assert "pretraining" not in meta
