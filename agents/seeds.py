@@ -5,6 +5,7 @@ Train the seeds (``mrdamper train ... --seed S --out runs/sac-sS``), evaluate th
     mrdamper evaluate --policies cascade,sac --agent sac-s1=runs/sac-s1 --agent sac-s2=runs/sac-s2 --out results/seeds
     python -m agents.seeds results/seeds/results.json --group sac=sac,sac-s1,sac-s2
     python -m agents.seeds run1/results.json run2/results.json --group ...   # seeds evaluated in separate runs
+    python -m agents.seeds results.json --paired tuned=ft:clone,ft-s1:clone-s1 --bootstrap 10000  # vs their start
 
 For every scenario it prints (Markdown) the reference policy's RMSE, each group's RMSE as mean ± std over
 its members (the sample standard deviation, ddof = 1) and the ratio of the mean to the reference's; a
@@ -15,6 +16,12 @@ With ``--bootstrap B`` (results written by a ``mrdamper evaluate`` that keeps ea
 to the reference come with a 95 % percentile interval from a two-level (stratified) bootstrap, as rliable's
 interval estimates for few runs: B times, the training seeds are drawn with replacement and the evaluation
 seeds with replacement, the same draw for the group and the reference (they ran the same episodes: paired).
+
+``--paired NAME=AGENT:START,...`` compares agents with where each started (a fine-tuned agent with its own
+clone, one pair per training seed): per scenario the ratio of the agents' mean to the starts' mean, and over the
+scenarios their geometric mean, with 95 % intervals from the same two-level bootstrap (a draw of training seeds
+takes both members of a pair; one draw of evaluation seeds serves every scenario). A geometric-mean ratio whose
+interval lies below 1 is an improvement the seeds do not explain.
 """
 
 from __future__ import annotations
@@ -155,6 +162,82 @@ def interval_table(
     return table
 
 
+def parse_pairs(text: str) -> tuple[str, list[tuple[str, str]]]:
+    """``NAME=AGENT:START,AGENT:START,...`` -> (NAME, [(AGENT, START), ...])."""
+    name, members = parse_group(text)
+    pairs = [tuple(m.split(":")) for m in members]
+    if any(len(p) != 2 or not all(p) for p in pairs):
+        raise argparse.ArgumentTypeError(f"--paired must be NAME=AGENT:START,AGENT:START,..., got {text!r}")
+    return name, [(a, b) for a, b in pairs]
+
+
+def paired_improvement(
+    results: Sequence[dict[str, Any]],
+    pairs: Sequence[tuple[str, str]],
+    metric: str = "rmse",
+    resamples: int = 10_000,
+    level: float = 0.95,
+    seed: int = 0,
+) -> dict[str, Any]:
+    """Agents against where they started (``pairs`` of (agent, start), one per training seed): per scenario the
+    ratio of the agents' mean ``metric`` to the starts' (over training × evaluation seeds), the geometric mean of
+    those ratios over the scenarios, and ``level`` percentile intervals of both from ``resamples`` two-level
+    bootstrap draws (pairs with replacement; evaluation seeds with replacement, one draw for every scenario and
+    both members). Rows need ``<metric>_per_seed`` on the same evaluation seeds."""
+    key = metric + "_per_seed"
+    by_scenario: dict[str, dict[str, np.ndarray]] = {}
+    for row in results:
+        if row["policy"] in {p for pair in pairs for p in pair}:
+            if key not in row:
+                raise ValueError(f"{row['policy']} on {row['scenario']}: no {key!r}")
+            by_scenario.setdefault(row["scenario"], {})[row["policy"]] = np.asarray(row[key], dtype=float)
+    if not by_scenario or not pairs:
+        raise ValueError(f"no rows of the pairs {list(pairs)}")
+    scenarios = sorted(by_scenario)
+    cube = []  # (scenario, 2, pair, evaluation seed)
+    for scenario in scenarios:
+        values = by_scenario[scenario]
+        missing = sorted({p for pair in pairs for p in pair} - set(values))
+        if missing:
+            raise ValueError(f"scenario {scenario}: no rows of {', '.join(missing)}")
+        if len({values[p].size for pair in pairs for p in pair}) != 1:
+            raise ValueError(f"scenario {scenario}: the pairs ran different numbers of evaluation seeds")
+        cube.append([[values[a] for a, _ in pairs], [values[b] for _, b in pairs]])
+    x = np.asarray(cube)
+    _, _, m, e = x.shape
+    ratios = x[:, 0].mean(axis=(1, 2)) / x[:, 1].mean(axis=(1, 2))
+    rng = np.random.default_rng(seed)
+    members = rng.integers(0, m, (resamples, m))
+    episodes = rng.integers(0, e, (resamples, e))
+    drawn = x[:, :, members[:, :, None], episodes[:, None, :]].mean(axis=(3, 4))  # (scenario, 2, resamples)
+    boot = drawn[:, 0] / drawn[:, 1]
+    q = [100 * (1 - level) / 2, 100 * (1 + level) / 2]
+    geo = np.exp(np.log(boot).mean(axis=0))
+    return {
+        "scenarios": {
+            s: {"ratio": float(r), "ratio_interval": [float(v) for v in np.percentile(b, q)]}
+            for s, r, b in zip(scenarios, ratios, boot, strict=True)
+        },  # fmt: skip
+        "geomean_ratio": float(np.exp(np.log(ratios).mean())),
+        "geomean_interval": [float(v) for v in np.percentile(geo, q)],
+        "pairs": [list(p) for p in pairs],
+        "training_seeds": m,
+        "evaluation_seeds": e,
+        "level": level,
+    }
+
+
+def paired_markdown(name: str, result: dict[str, Any]) -> str:
+    """:func:`paired_improvement` as a Markdown table (agent ÷ start per scenario, then the geometric mean)."""
+    lines = [f"| scenario | {name} ÷ its start [95 % interval] |", "|---|---|"]
+    for scenario, cell in result["scenarios"].items():
+        lo, hi = cell["ratio_interval"]
+        lines.append(f"| {scenario} | {cell['ratio']:.3f} [{lo:.3f}, {hi:.3f}] |")
+    lo, hi = result["geomean_interval"]
+    lines.append(f"| geometric mean | {result['geomean_ratio']:.3f} [{lo:.3f}, {hi:.3f}] |")
+    return "\n".join(lines)
+
+
 def _group_columns(group: str, reference: str, cell: dict[str, Any]) -> tuple[list[str], list[str]]:
     """A group's two column heads and cells: mean ± std (n) and the ratio, or with ``--bootstrap`` the mean and the
     ratio with their 95 % intervals."""
@@ -187,8 +270,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "results", type=Path, nargs="+", help="mrdamper evaluate results.json files (runs of the same scenarios)"
     )
+    parser.add_argument("--group", type=parse_group, action="append", help="NAME=POLICY,POLICY,... (repeatable)")
     parser.add_argument(
-        "--group", type=parse_group, action="append", required=True, help="NAME=POLICY,POLICY,... (repeatable)"
+        "--paired",
+        type=parse_pairs,
+        action="append",
+        help="NAME=AGENT:START,...: agents against their starts, one pair per training seed (repeatable)",
     )
     parser.add_argument("--reference", default="cascade", help="the policy to compare with (default cascade)")
     parser.add_argument("--metric", default="rmse", help="a results.json metric (default rmse)")
@@ -214,18 +301,27 @@ def main(argv: list[str] | None = None) -> int:
                 raise SystemExit(f"{path}: {key[1]} on {key[0]} is also in {seen[key]}")
             seen[key] = path
         results += rows
-    groups = dict(args.group)
+    if not args.group and not args.paired:
+        raise SystemExit("python -m agents.seeds: give --group NAME=POLICY,... or --paired NAME=AGENT:START,...")
+    groups = dict(args.group or [])
+    out: dict[str, Any] = {"source": [str(p) for p in args.results], "groups": groups}
     try:
         also = [a for a in args.also.split(",") if a]
-        if args.bootstrap is not None:
-            table = interval_table(results, groups, args.reference, args.metric, args.bootstrap, also)
-        else:
-            table = seed_table(results, groups, args.reference, args.metric, also)
+        if groups:
+            if args.bootstrap is not None:
+                table = interval_table(results, groups, args.reference, args.metric, args.bootstrap, also)
+            else:
+                table = seed_table(results, groups, args.reference, args.metric, also)
+            print(markdown(table, list(groups), args.reference, args.metric, also))
+            out["table"] = table
+        for name, pairs in args.paired or []:
+            found = paired_improvement(results, pairs, args.metric, args.bootstrap or 10_000)
+            print(("\n" if groups else "") + paired_markdown(name, found))
+            out.setdefault("paired", {})[name] = found
     except (ValueError, KeyError) as exc:
         raise SystemExit(f"{', '.join(map(str, args.results))}: {exc}") from None
-    print(markdown(table, list(groups), args.reference, args.metric, also))
     if args.json:
-        write_json(args.json, {"source": [str(p) for p in args.results], "groups": groups, "table": table}, indent=1)
+        write_json(args.json, out, indent=1)
     return 0
 
 

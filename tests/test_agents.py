@@ -542,3 +542,41 @@ def test_agents_run_only_on_the_env_version_they_were_trained_on():
     from controllers.registry import make_policy
 
     assert make_policy("dagger", v0).metadata.get("env_id", mr_env.env_id(0)) == mr_env.env_id(0)
+
+
+def test_paired_improvement_of_agents_over_their_starts(tmp_path, capsys):
+    """--paired: per scenario the agents' mean over their starts', the geometric mean over scenarios, with
+    intervals that cover the truth and exclude 1 only where the improvement is real; clear errors."""
+    from agents.seeds import main as seeds_main
+    from agents.seeds import paired_improvement
+
+    rng = np.random.default_rng(2)
+    rows = []
+    for scenario, gain in (("a/x", 0.7), ("a/y", 0.9), ("b/x", 0.8)):
+        base = 10.0 + rng.normal(0, 0.5, (3, 10))
+        for i in range(3):
+            start = base[i] * (1 + 0.1 * i)  # training seeds differ
+            rows.append({"scenario": scenario, "policy": f"clone-s{i}", "rmse_per_seed": start.tolist()})
+            tuned = start * gain * (1 + rng.normal(0, 0.02, 10))
+            rows.append({"scenario": scenario, "policy": f"ft-s{i}", "rmse_per_seed": tuned.tolist()})
+    pairs = [(f"ft-s{i}", f"clone-s{i}") for i in range(3)]
+    out = paired_improvement(rows, pairs, resamples=2000)
+    truth = (0.7 * 0.9 * 0.8) ** (1 / 3)
+    lo, hi = out["geomean_interval"]
+    assert lo < truth < hi < 1 and out["geomean_ratio"] == pytest.approx(truth, rel=0.02)
+    assert out["scenarios"]["a/x"]["ratio"] == pytest.approx(0.7, rel=0.03)
+    same = paired_improvement(rows, [(f"clone-s{i}", f"clone-s{i}") for i in range(3)], resamples=500)
+    assert same["geomean_ratio"] == 1.0 and same["geomean_interval"] == [1.0, 1.0]
+    path = tmp_path / "results.json"
+    path.write_text(json.dumps({"meta": {}, "results": rows}))
+    assert seeds_main([str(path), "--paired", "ft=ft-s0:clone-s0,ft-s1:clone-s1,ft-s2:clone-s2",
+                       "--bootstrap", "1000", "--json", str(tmp_path / "p.json")]) == 0  # fmt: skip
+    assert "| geometric mean | " in capsys.readouterr().out
+    assert json.loads((tmp_path / "p.json").read_text())["paired"]["ft"]["training_seeds"] == 3
+    with pytest.raises(SystemExit, match="no rows of ft-s9"):
+        seeds_main([str(path), "--paired", "ft=ft-s9:clone-s0"])
+    with pytest.raises(SystemExit):
+        seeds_main([str(path), "--paired", "ft=ft-s0"])
+    assert "AGENT:START" in capsys.readouterr().err
+    with pytest.raises(SystemExit, match="--group NAME"):
+        seeds_main([str(path)])
