@@ -48,6 +48,7 @@ def __getattr__(name: str) -> type:
     factories = {
         "CorrelatedNoise": correlated_noise_class, "DemoReplayBuffer": demo_replay_buffer_class,
         "LayerNormCriticPolicy": layer_norm_critic_policy_class, "TD3BC": td3_bc_class,
+        "AdvantageCriticPolicy": advantage_critic_policy_class,
     }  # fmt: skip
     if name in factories:
         return factories[name]()
@@ -211,8 +212,71 @@ def init_actor(model: Any, folder: Any) -> Normalizer:
     return Normalizer(stats.mean, stats.var, clip_obs, epsilon)
 
 
+def _layer_norm_mlp(sizes: list[int], activation: Any) -> Any:
+    """Linear layers of ``sizes`` (inputs first, one output last), each hidden one followed by LayerNorm and
+    ``activation``."""
+    from torch import nn
+
+    layers: list[Any] = []
+    for i, (a, b) in enumerate(zip(sizes[:-1], sizes[1:], strict=True)):
+        layers.append(nn.Linear(a, b))
+        if i < len(sizes) - 2:
+            layers += [nn.LayerNorm(b), activation()]
+    return nn.Sequential(*layers)
+
+
+@functools.cache
+def advantage_critic_policy_class() -> type:
+    """:class:`AdvantageCriticPolicy`, built on SB3's ``TD3Policy``."""
+    from stable_baselines3.td3.policies import TD3Policy
+    from torch import nn
+
+    class AdvantageHead(nn.Module):
+        """Q(s, a) = V(s) + κ·A(s, a) from the critic's input [s, a]: two LayerNorm MLPs."""
+
+        def __init__(self, obs_dim: int, act_dim: int, net_arch: list[int], activation: Any, scale: float) -> None:
+            super().__init__()
+            self.obs_dim, self.scale = obs_dim, float(scale)
+            self.value = _layer_norm_mlp([obs_dim, *net_arch, 1], activation)
+            self.advantage = _layer_norm_mlp([obs_dim + act_dim, *net_arch, 1], activation)
+
+        def forward(self, x: Any) -> Any:
+            return self.value(x[:, : self.obs_dim]) + self.scale * self.advantage(x)
+
+    class AdvantageCriticPolicy(TD3Policy):
+        """TD3's policy whose critics are Q = V(s) + κ·A(s, a) (``advantage_scale`` κ), after Tallec, Blier &
+        Ollivier 2019: at 10 kHz one sample's action moves the return by a sliver of its state's value, which one
+        network fitting both drowns; here V takes the state's value and A, at its own scale, the action's effect
+        (the actor's gradient is κ·∇ₐA)."""
+
+        def __init__(self, *args: Any, advantage_scale: float = 0.1, **kwargs: Any) -> None:
+            if not (math.isfinite(advantage_scale) and advantage_scale > 0):
+                raise ValueError(f"advantage_scale must be a positive number, got {advantage_scale!r}")
+            self.advantage_scale = float(advantage_scale)
+            super().__init__(*args, **kwargs)
+
+        def _get_constructor_parameters(self) -> dict[str, Any]:
+            return {**super()._get_constructor_parameters(), "advantage_scale": self.advantage_scale}
+
+        def make_critic(self, features_extractor: Any = None) -> Any:
+            critic = super().make_critic(features_extractor)
+            arch = self.critic_kwargs["net_arch"]
+            act_dim = int(np.prod(self.action_space.shape))
+            for idx, q_net in enumerate(critic.q_networks):
+                obs_dim = q_net[0].in_features - act_dim
+                new = AdvantageHead(obs_dim, act_dim, arch, self.critic_kwargs["activation_fn"], self.advantage_scale)
+                critic.add_module(f"qf{idx}", new)
+                critic.q_networks[idx] = new
+            return critic
+
+    return _importable(AdvantageCriticPolicy)
+
+
 #: policy names a hyperparameter YAML may give beside SB3's own
-POLICIES = {"LayerNormCriticPolicy": layer_norm_critic_policy_class}
+POLICIES = {
+    "LayerNormCriticPolicy": layer_norm_critic_policy_class,
+    "AdvantageCriticPolicy": advantage_critic_policy_class,
+}
 
 
 @functools.cache

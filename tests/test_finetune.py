@@ -261,3 +261,30 @@ def test_init_from_refuses_an_actor_of_other_layers(tmp_path):
     np.testing.assert_allclose(same.predict(obs, deterministic=True)[0], small.predict(obs, deterministic=True)[0],
                                atol=1e-6)  # fmt: skip
     assert norm.mean.shape == (16,)
+
+
+def test_advantage_critics_split_the_state_value_from_the_action_effect(tmp_path):
+    import torch
+    from stable_baselines3 import TD3
+
+    from agents.finetune import advantage_critic_policy_class
+    from agents.policy import numpy_actor
+
+    env = make_training_env(2, 1, history=2, **KW)
+    kw = {"net_arch": [32, 32], "advantage_scale": 0.05}
+    model = TD3(advantage_critic_policy_class(), env, seed=0, device="cpu", policy_kwargs=kw, learning_starts=10)
+    head = model.critic.q_networks[0]
+    s, a = torch.randn(7, 16), torch.rand(7, 1) * 2 - 1
+    with torch.no_grad():
+        q = model.critic.q1_forward(s, a)
+        np.testing.assert_allclose(q, head.value(s) + 0.05 * head.advantage(torch.cat([s, a], 1)), atol=1e-6)
+        q2 = model.critic.q1_forward(s, -a)
+        dv = head.value(s) - head.value(s)
+    assert torch.all(dv == 0) and not torch.allclose(q, q2)  # the action enters through A alone
+    assert model.critic_target.q_networks[0].scale == 0.05 and numpy_actor(model) is not None
+    model.learn(100)
+    model.save(tmp_path / "m.zip")
+    again = TD3.load(tmp_path / "m.zip", device="cpu")
+    assert type(again.policy).__name__ == "AdvantageCriticPolicy" and again.policy.advantage_scale == 0.05
+    with pytest.raises(ValueError, match="advantage_scale"):
+        TD3(advantage_critic_policy_class(), env, device="cpu", policy_kwargs={"advantage_scale": 0.0})
