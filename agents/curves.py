@@ -4,8 +4,9 @@
 
 Each argument is a ``mrdamper train`` folder (``agent.json`` + ``evaluations.csv``); folders of the same
 algorithm, residual base and pretraining are one kind (their seeds: the line is the median, the band spans
-them). The model-based references (``--references cascade,pid``) are drawn as horizontal lines: their RMSE on
-the same periodic-evaluation episodes (the runs' ``evaluation_env_kwargs``, seeds 0 .. S-1).
+them). ``LABEL=FOLDER`` names the folder's kind itself (runs of one algorithm that differ in their settings).
+The model-based references (``--references cascade,pid``) are drawn as horizontal lines: their RMSE on the same
+periodic-evaluation episodes (the runs' ``evaluation_env_kwargs``, seeds 0 .. S-1).
 """
 
 from __future__ import annotations
@@ -86,7 +87,7 @@ def _draw(ax: Any, kinds: dict[str, list[tuple[np.ndarray, np.ndarray]]], refere
 
 
 def plot_curves(
-    folders: list[Path], out: Path, references: dict[str, float] | None = None, title: str = "reachable reference"
+    folders: list[Path | str], out: Path, references: dict[str, float] | None = None, title: str = "reachable reference"
 ) -> Path:
     """The figure (PNG) of the runs in ``folders``, with ``references`` (name → RMSE N) as horizontal lines."""
     import matplotlib
@@ -97,7 +98,9 @@ def plot_curves(
     kinds: dict[str, list[tuple[np.ndarray, np.ndarray]]] = defaultdict(list)
     rounds: dict[str, list[tuple[np.ndarray, np.ndarray]]] = defaultdict(list)
     for folder in folders:
-        kind, steps, rmse, samples, round_rmse = read_run(Path(folder))
+        label, _, path = str(folder).rpartition("=")
+        kind, steps, rmse, samples, round_rmse = read_run(Path(path))
+        kind = label or kind
         kinds[kind].append((steps, rmse))
         if len(samples):
             rounds[kind].append((samples, round_rmse))
@@ -136,7 +139,7 @@ def _save(fig: Any, out: Path) -> Path:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("folders", nargs="+", type=Path, help="mrdamper train output folders")
+    parser.add_argument("folders", nargs="+", help="mrdamper train output folders (LABEL=FOLDER names a line)")
     parser.add_argument("--out", type=Path, default=Path("results/learning_curves.png"), help="the PNG to write")
     parser.add_argument(
         "--references",
@@ -146,8 +149,9 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         names = [n for n in args.references.split(",") if n]
-        refs = reference_rmse(args.folders, names) if names else None
-        kw = json.loads((args.folders[0] / "agent.json").read_text()).get("evaluation_env_kwargs") or {}
+        paths = [Path(f.rpartition("=")[2]) for f in args.folders]
+        refs = reference_rmse(paths, names) if names else None
+        kw = json.loads((paths[0] / "agent.json").read_text()).get("evaluation_env_kwargs") or {}
         title = "/".join(str(kw.get(k, "?")) for k in ("plant", "reference", "excitation"))
         print(f"wrote {plot_curves(args.folders, args.out, refs, title)}")
     except (OSError, ValueError, KeyError) as exc:

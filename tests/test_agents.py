@@ -307,6 +307,10 @@ def test_learning_curves_figure(ppo_run, tmp_path):
     refs = reference_rmse([ppo_run], ["cascade", "pid"])
     assert 0 < refs["cascade"] < refs["pid"]  # the lines are the controllers' RMSE on the same episodes
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    from agents.curves import plot_curves
+
+    labelled = plot_curves([f"first={ppo_run}", f"second={ppo_run}"], tmp_path / "two.png")  # two lines, not seeds
+    assert labelled.read_bytes()[:4] == b"\x89PNG"
     with pytest.raises(SystemExit, match="learning curves"):
         curves([str(tmp_path), "--out", str(out)])
 

@@ -12,8 +12,8 @@ import pytest
 
 import mr_env
 from agents.envs import make_training_env, training_env_kwargs
-from agents.policy import AgentPolicy, algorithm
 from agents.finetune import make_callback
+from agents.policy import AgentPolicy, algorithm
 from agents.pretrain import Normalizer, PretrainSettings, collect, fit
 from agents.residual import make_base
 from agents.reward import RewardTransform
