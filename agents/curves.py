@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from controllers.registry import make_policy
+from mr_env.results import write_json
 from mr_env.rollout import episode_metrics, run_policy
 
 
@@ -44,6 +45,28 @@ def read_run(folder: Path) -> tuple[str, np.ndarray, np.ndarray, np.ndarray, np.
         np.array([(r["round"] + 1) * per_round for r in log], dtype=float),
         np.array([r.get("rmse", np.nan) for r in log], dtype=float),
     )
+
+
+def curve_record(folder: str) -> dict[str, Any]:
+    """One run's curve (``LABEL=FOLDER`` or a folder) and the settings that tell fine-tuning runs apart, for
+    ``--json``."""
+    label, _, path = str(folder).rpartition("=")
+    kind, steps, rmse, _, _ = read_run(Path(path))
+    meta = json.loads((Path(path) / "agent.json").read_text())
+    pre = meta.get("pretraining", {})
+    hp = meta.get("hyperparameters", {})
+    return {
+        "label": label or kind,
+        "folder": path,
+        "command": meta.get("command"),
+        "timesteps": steps.astype(int).tolist(),
+        "rmse": rmse.tolist(),
+        "settings": {
+            "policy": hp.get("policy"), "reward": meta.get("reward", {}).get("kind"), "gamma": meta.get("gamma"),
+            "td3bc_alpha": pre.get("td3bc_alpha"), "bc_anneal": pre.get("bc_anneal"),
+            "critic_warmup": pre.get("critic_warmup"),
+        },
+    }  # fmt: skip
 
 
 def reference_rmse(folders: list[Path], names: list[str], seeds: int = 2) -> dict[str, float]:
@@ -146,8 +169,11 @@ def main(argv: list[str] | None = None) -> int:
         default="cascade,pid",
         help="model-based policies drawn as lines ('' for none)",
     )
+    parser.add_argument("--json", type=Path, help="also write each line's curve and settings to this JSON file")
     args = parser.parse_args(argv)
     try:
+        if args.json:
+            write_json(args.json, {"runs": [curve_record(f) for f in args.folders]}, indent=1)
         names = [n for n in args.references.split(",") if n]
         paths = [Path(f.rpartition("=")[2]) for f in args.folders]
         refs = reference_rmse(paths, names) if names else None

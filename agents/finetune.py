@@ -335,20 +335,46 @@ def td3_bc_class() -> type:
             self.actor.optimizer.step()
             return float(actor_loss.detach())
 
-        def pretrain_critic(self, steps: int, batch_size: int | None = None, progress: bool = False) -> list[float]:
-            """``steps`` TD updates of the critics (and their targets) on replay batches — the demonstrations
-            alone before any step online — with the actor frozen: the critic learns the clone's values.
+        def _returns_step(self, batch_size: int) -> float:
+            """One regression step of both critics on the demonstrations' Monte Carlo returns."""
+            d = self.replay_buffer.demos
+            rows = np.random.randint(0, len(d), size=batch_size)  # noqa: NPY002 (as SB3's own sampling)
+            env = self._vec_normalize_env
+            obs = th.as_tensor(np.asarray(env.normalize_obs(d.obs[rows]) if env else d.obs[rows], np.float32))
+            act, ret = th.as_tensor(d.actions[rows]), th.as_tensor(d.returns[rows]).reshape(-1, 1)
+            loss = sum(F.mse_loss(q, ret) for q in self.critic(obs, act))
+            self.critic.optimizer.zero_grad()
+            loss.backward()
+            self.critic.optimizer.step()
+            return float(loss.detach())
+
+        def pretrain_critic(self, steps: int, batch_size: int | None = None, progress: bool = False,
+                            target: str = "td") -> list[float]:  # fmt: skip
+            """``steps`` updates of the critics with the actor frozen, before any step online: TD updates on
+            replay batches (``target="td"``; the demonstrations alone while the online buffer is empty), or
+            regression on the demonstrations' Monte Carlo returns (``"returns"``: the values of the policy that
+            collected them, without waiting for TD to carry them over γ's horizon). The targets follow.
             Returns the critic loss every 100 steps."""
             from tqdm.auto import tqdm
 
+            if target not in ("td", "returns"):
+                raise ValueError(f"critic pretraining target {target!r}: 'td' or 'returns'")
+            demos = getattr(self.replay_buffer, "demos", None)
+            if target == "returns" and (demos is None or not np.any(demos.returns)):
+                raise ValueError("critic pretraining on returns needs demonstrations with their returns in the buffer")
             self.policy.set_training_mode(True)
             losses = []
+            size = batch_size or self.batch_size
             for k in tqdm(range(steps), desc="pretraining the critic", disable=not progress, unit="update"):
-                data = self.replay_buffer.sample(batch_size or self.batch_size, env=self._vec_normalize_env)
-                loss = self._critic_step(data)
+                if target == "returns":
+                    loss = self._returns_step(size)
+                else:
+                    loss = self._critic_step(self.replay_buffer.sample(size, env=self._vec_normalize_env))
                 polyak_update(self.critic.parameters(), self.critic_target.parameters(), self.tau)
                 if k % 100 == 0:
                     losses.append(loss)
+            if target == "returns":  # the TD targets start from the fitted values
+                self.critic_target.load_state_dict(self.critic.state_dict())
             self.policy.set_training_mode(False)
             return losses
 

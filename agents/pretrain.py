@@ -125,8 +125,9 @@ class Demonstrations:
     """What the pretraining collected, one row per decision: the stacked observation ``obs`` (raw, (m, d)), the
     expert's ``labels`` (m, 1) there, and the whole transition — the action executed ``actions`` (m, 1), the
     training reward ``rewards`` (m,), the next observation ``next_obs`` (m, d; at an episode's end its terminal
-    observation) and ``dones`` (m,; 1 where the episode terminated, 0 where it runs on or hit its time limit, so a
-    learner bootstraps there)."""
+    observation), ``dones`` (m,; 1 where the episode terminated, 0 where it runs on or hit its time limit, so a
+    learner bootstraps there) and ``returns`` (m,): the discounted sum of the rewards from there to the end of its
+    episode or of the collection (Monte Carlo; 0 where no γ was given)."""
 
     obs: np.ndarray
     labels: np.ndarray
@@ -134,17 +135,19 @@ class Demonstrations:
     rewards: np.ndarray
     next_obs: np.ndarray
     dones: np.ndarray
+    returns: np.ndarray
 
     def __post_init__(self) -> None:
         m = len(self.obs)
-        shapes = {name: np.shape(getattr(self, name)) for name in ("labels", "actions", "rewards", "next_obs", "dones")}
+        names = ("labels", "actions", "rewards", "next_obs", "dones", "returns")
+        shapes = {name: np.shape(getattr(self, name)) for name in names}
         expected = {"labels": (m, 1), "actions": (m, 1), "rewards": (m,), "next_obs": np.shape(self.obs),
-                    "dones": (m,)}  # fmt: skip
+                    "dones": (m,), "returns": (m,)}  # fmt: skip
         wrong = {k: v for k, v in shapes.items() if tuple(v) != tuple(expected[k])}
         if np.ndim(self.obs) != 2 or wrong:
             raise ValueError(
                 f"demonstrations of {m} rows with observations of shape {np.shape(self.obs)}: the fields must be "
-                f"labels/actions (m, 1), rewards/dones (m,), next_obs like obs; got {wrong}"
+                f"labels/actions (m, 1), rewards/dones/returns (m,), next_obs like obs; got {wrong}"
             )
 
     def __len__(self) -> int:
@@ -166,15 +169,18 @@ def collect(
     expert_share: float,
     settings: PretrainSettings,
     rng: np.random.Generator,
+    gamma: float | None = None,
 ) -> Demonstrations:
     """The demonstrations at ``samples`` decisions of ``env`` (an AgentVecEnv with an expert); a share
-    ``expert_share`` of the rows is driven by the noisy expert, the rest by ``act(obs)``."""
+    ``expert_share`` of the rows is driven by the noisy expert, the rest by ``act(obs)``; with ``gamma``, their
+    Monte Carlo returns (the tail past the collection's last step is not known: it counts 0)."""
     n = env.num_envs
     steps = max(math.ceil(samples / n), 1)
     d = env.observation_space.shape[0]
     xs, nxt = (np.empty((steps, n, d), dtype=np.float32) for _ in range(2))
     ys, acts = (np.empty((steps, n, 1), dtype=np.float32) for _ in range(2))
-    rews, dns = (np.zeros((steps, n), dtype=np.float32) for _ in range(2))
+    rews, dns, ret = (np.zeros((steps, n), dtype=np.float32) for _ in range(3))
+    ends = np.zeros((steps, n), dtype=bool)  # an episode ended with this transition
     expert_rows = (rng.random(n) < expert_share)[:, None]
     sigma = rng.uniform(0.0, settings.noise_std, (n, 1)) * expert_rows
     rho = math.exp(-env.ts * env.action_repeat / settings.noise_tau)
@@ -190,10 +196,16 @@ def collect(
         acts[k] = np.clip(a + noise, -1.0, 1.0)
         obs, rews[k], dones, infos = env.step(acts[k])
         nxt[k] = obs
+        ends[k] = dones
         for i in np.flatnonzero(dones):  # the row was reset: its transition ends in the terminal observation
             nxt[k, i] = infos[i]["terminal_observation"]
             dns[k, i] = not infos[i].get("TimeLimit.truncated", False)
-    flat = (v.reshape(steps * n, *v.shape[2:]) for v in (xs, ys, acts, rews, nxt, dns))
+    if gamma is not None:
+        tail = np.zeros(n, dtype=np.float64)
+        for k in range(steps - 1, -1, -1):
+            tail = rews[k] + gamma * np.where(ends[k], 0.0, tail)
+            ret[k] = tail
+    flat = (v.reshape(steps * n, *v.shape[2:]) for v in (xs, ys, acts, rews, nxt, dns, ret))
     return Demonstrations(*flat)
 
 
@@ -263,13 +275,14 @@ def pretrain(
     rng = np.random.default_rng(seed)
     rounds = settings.iterations + 1
     bar = tqdm(total=rounds, desc=f"pretraining on the {settings.expert}", disable=not progress, unit="round")
-    demos = collect(env, None, settings.samples, 1.0, settings, rng)
+    gamma = float(getattr(model, "gamma", 0.99))
+    demos = collect(env, None, settings.samples, 1.0, settings, rng, gamma)
     norm = Normalizer(demos.obs.mean(axis=0), demos.obs.var(axis=0))
     for j in range(rounds):
         if j:
             share = settings.beta**j
-            demos = Demonstrations.concatenate([demos, collect(env, agent_actor(model, norm), settings.samples,
-                                                               share, settings, rng)])  # fmt: skip
+            more = collect(env, agent_actor(model, norm), settings.samples, share, settings, rng, gamma)
+            demos = Demonstrations.concatenate([demos, more])
             if len(demos) > settings.max_samples:  # keep a uniform subsample of the aggregate
                 demos = demos.take(np.sort(rng.choice(len(demos), settings.max_samples, replace=False)))
         loss = fit(model, demos.obs, demos.labels, norm, settings, rng)

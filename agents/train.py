@@ -402,6 +402,7 @@ def train(
         args.history_encoding = previous.get("history_encoding", "raw")
         args.reward = previous.get("reward", {}).get("kind", "env")
         args.reward_error_scale = previous.get("reward", {}).get("error_scale_N", 10.0)
+        args.reward_gain = previous.get("reward", {}).get("gain", 1.0)
         args.pretrain = "none"  # the demonstrations are not kept: a resumed run fine-tunes without the BC term
         if previous.get("history_rate", "decision") != "env":
             raise ValueError(f"--resume: {args.out} was trained before the env-rate history; train it anew")
@@ -427,7 +428,11 @@ def train(
     eval_kwargs = {**EVAL_ENV_KWARGS, "plant": first["plant"]}
     if "current_max" in first:
         eval_kwargs["current_max"] = first["current_max"]
-    reward = RewardTransform(getattr(args, "reward", "env"), getattr(args, "reward_error_scale", 10.0))
+    reward = RewardTransform(
+        getattr(args, "reward", "env"),
+        getattr(args, "reward_error_scale", 10.0),
+        gain=getattr(args, "reward_gain", 1.0),
+    )
     pretraining = getattr(args, "pretrain", "none")
     if pretraining != "none" and args.residual != "none":
         raise ValueError("--pretrain is for pure agents: a residual agent starts as its base already")
@@ -523,7 +528,7 @@ def train(
 
             norm = init_actor(model, args.init_from)
             demos = collect(demo_env, agent_actor(model, norm), settings.samples, settings.beta, settings,
-                            np.random.default_rng(args.seed))  # fmt: skip
+                            np.random.default_rng(args.seed), float(model.gamma))  # fmt: skip
         else:
             norm, demos = pretrain(model, demo_env, settings, args.seed, closed_loop, args.progress)
         demo_env.close()
@@ -543,7 +548,9 @@ def train(
         if args.critic_pretrain_steps:
             if not hasattr(model, "pretrain_critic"):
                 raise ValueError("--critic-pretrain-steps: only TD3 (--algo td3) pretrains its critic offline")
-            critic_log = model.pretrain_critic(args.critic_pretrain_steps, progress=args.progress)
+            critic_log = model.pretrain_critic(
+                args.critic_pretrain_steps, progress=args.progress, target=args.critic_pretrain_target
+            )
         pretrain_time = time.time() - tic
     argv = getattr(args, "_argv", None) or sys.argv[1:]
     command = "mrdamper " + " ".join(shlex.quote(a) for a in argv) if argv[:1] == ["train"] else "mrdamper train"
@@ -638,7 +645,7 @@ def train(
         meta["pretraining"] = {
             **settings.describe(), "wall_time_s": round(pretrain_time, 1), "critic_warmup": args.critic_warmup,
             "bc_weight": args.bc_weight, "bc_anneal": args.bc_anneal, "demo_ratio": args.demo_ratio,
-            "critic_pretrain_steps": args.critic_pretrain_steps,
+            "critic_pretrain_steps": args.critic_pretrain_steps, "critic_pretrain_target": args.critic_pretrain_target,
             **({"critic_pretrain_loss": critic_log} if args.critic_pretrain_steps else {}),
             **({"td3bc_alpha": args.td3bc_alpha} if args.algo == "td3" else {}),
         }  # fmt: skip
@@ -809,6 +816,9 @@ def add_training_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--reward-error-scale", type=float, default=10.0, help="e0 of --reward, in N (default 10)")
     parser.add_argument(
+        "--reward-gain", type=float, default=1.0, help="factor on the training reward (e.g. 1 - γ; default 1)"
+    )
+    parser.add_argument(
         "--pretrain",
         choices=("none", *EXPERTS),
         help="behaviour cloning + DAgger on this expert's labels before RL (agents.pretrain; default none, the "
@@ -842,6 +852,12 @@ def add_training_arguments(parser: argparse.ArgumentParser) -> None:
         type=int,
         default=0,
         help="TD3: critic updates on the demonstrations, actor frozen, before the first step online (default 0)",
+    )
+    parser.add_argument(
+        "--critic-pretrain-target",
+        choices=("td", "returns"),
+        default="td",
+        help="what the critic pretrains on: TD targets (default) or the demonstrations' Monte Carlo returns",
     )
     parser.add_argument(
         "--init-from",

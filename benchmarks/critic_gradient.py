@@ -74,7 +74,7 @@ def critic_gradient(folder: Path, samples: int = 20_000, seed: int = 12_345, min
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("folders", nargs="+", type=Path, help="TD3 run folders or checkpoints")
+    parser.add_argument("folders", nargs="+", help="TD3 run folders or checkpoints (LABEL=FOLDER names a row)")
     parser.add_argument("--samples", type=int, default=20_000, help="agent decisions visited (default 20000)")
     parser.add_argument("--min-gap", type=float, default=0.01, help="|y − π(s)| below which a state is not compared")
     parser.add_argument("--trust-pickle", action="store_true", help="load the runs' agent.zip and vecnormalize.pkl")
@@ -85,8 +85,9 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as exc:
         raise SystemExit(str(exc)) from None
     rows = []
-    for folder in args.folders:
-        row = critic_gradient(folder, args.samples, min_gap=args.min_gap)
+    for arg in args.folders:
+        label, _, folder = arg.rpartition("=")
+        row = {"label": label or folder, **critic_gradient(Path(folder), args.samples, min_gap=args.min_gap)}
         rows.append(row)
         print(
             f"{folder}: {row['timesteps']} steps; sign agreement with the cascade {row['agreement']:.3f} over "

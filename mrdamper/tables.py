@@ -550,3 +550,37 @@ def _structure_agent(data: dict[str, Any]) -> Rows:
         for name, r in data["rows"].items()
     ]
     return header, rows
+
+
+# ---- RL fine-tuning from the clone (docs/rl.md) ----------------------------------------------------------
+@register_table("finetune-runs", "docs/results/finetune.json")
+def _finetune_runs(data: dict[str, Any]) -> Rows:
+    """Fine-tuning runs (``python -m agents.curves LABEL=FOLDER ... --json``): their settings and the periodic
+    evaluation's RMSE (N) at each step count any of them reached."""
+    runs = data["runs"]
+    steps = sorted({t for r in runs for t in r["timesteps"]})
+
+    def settings(r: dict[str, Any]) -> str:
+        s = r["settings"]
+        if s.get("td3bc_alpha") is None:
+            return "the clone (0 RL steps)"
+        bc = "kept" if not s.get("bc_anneal") else f"annealed over {s['bc_anneal'] // 1000} k"
+        return f"{s['policy']}, {s['reward']} reward, γ {s['gamma']:.3f}, α {s['td3bc_alpha']:g}, BC {bc}"
+
+    rows = []
+    for r in runs:
+        at = dict(zip(r["timesteps"], r["rmse"], strict=True))
+        rows.append([r["label"], settings(r), *(_f(at[t]) if t in at else "" for t in steps)])
+    return ["run", "settings", *(f"{t // 1000} k" for t in steps)], rows
+
+
+@register_table("critic-gradient", "docs/results/critic_gradient.json", align="lrrrrr")
+def _critic_gradient(data: dict[str, Any]) -> Rows:
+    """``benchmarks/critic_gradient.py``: how often a fine-tuning critic's ∂Q/∂a points where the cascade's
+    correction does, on the states its agent visits."""
+    rows = [
+        [r.get("label") or r["folder"], f"{r['timesteps'] // 1000} k", f"{r['agreement']:.3f}",
+         f"{r['correlation']:.3f}", f"{r['gradient_rms']:.3g}", f"{r['q_rms']:.3g}"]
+        for r in data["runs"]
+    ]  # fmt: skip
+    return ["run (checkpoint)", "steps", "sign agreement", "r", "RMS ∂Q/∂a", "RMS Q"], rows

@@ -24,9 +24,9 @@ KW = {"duration": 0.005, "reference": "reachable", "excitation": "road"}  # 50 s
 TINY = ["--n-envs", "2", "--env-kwargs", '{"duration": 0.01}', "--eval-freq", "256", "--eval-seeds", "1"]
 
 
-def _demos(n_envs: int = 2, samples: int = 240, **kw) -> tuple[object, Demonstrations]:
-    env = make_training_env(n_envs, 3, history=2, expert="cascade", reward=RewardTransform("log", 10.0), **KW, **kw)
-    return env, collect(env, None, samples, 1.0, PretrainSettings(noise_std=0.3), np.random.default_rng(0))
+def _demos(n_envs: int = 2, samples: int = 240, gamma: float | None = 0.9) -> tuple[object, Demonstrations]:
+    env = make_training_env(n_envs, 3, history=2, expert="cascade", reward=RewardTransform("log", 10.0), **KW)
+    return env, collect(env, None, samples, 1.0, PretrainSettings(noise_std=0.3), np.random.default_rng(0), gamma)
 
 
 def test_demonstrations_are_whole_transitions_of_the_env():
@@ -43,6 +43,12 @@ def test_demonstrations_are_whole_transitions_of_the_env():
     assert np.all(d.dones == 0)  # the time limit ends every episode: bootstrap there
     assert np.all(np.abs(d.actions) <= 1) and not np.allclose(d.actions, d.labels)  # the noisy executed action
     assert np.all(d.rewards <= 0) and np.all(np.isfinite(d.rewards))
+    # Monte Carlo returns: G_k = r_k + γ G_{k+1} within an episode, r_k at its last step and at the collection's
+    g, r = d.returns.reshape(steps, n), d.rewards.reshape(steps, n)
+    for k in range(steps):
+        last = (k + 1) % 50 == 0 or k == steps - 1
+        np.testing.assert_allclose(g[k], r[k] + (0.0 if last else 0.9 * g[k + 1]), rtol=1e-5, atol=1e-7)
+    assert np.all(_demos(gamma=None)[1].returns == 0)
     # the rewards are the training transform's of the env's reward on the executed actions: replay them
     replay = make_training_env(n, 3, history=2, expert="cascade", reward=RewardTransform("log", 10.0), **KW)
     replay.reset()
@@ -56,7 +62,7 @@ def test_demonstrations_check_their_fields_and_aggregate():
     both = Demonstrations.concatenate([d, d.take(np.arange(10))])
     assert len(both) == len(d) + 10 and both.next_obs.shape == (len(d) + 10, d.obs.shape[1])
     with pytest.raises(ValueError, match="rewards/dones"):
-        Demonstrations(d.obs, d.labels, d.actions, d.rewards[:-1], d.next_obs, d.dones)
+        Demonstrations(d.obs, d.labels, d.actions, d.rewards[:-1], d.next_obs, d.dones, d.returns)
 
 
 def test_correlated_noise_has_its_std_and_time_constant():
@@ -84,7 +90,7 @@ def test_demo_replay_buffer_draws_its_share_of_demonstrations_and_keeps_them_out
     venv.training = False
     buf = demo_replay_buffer_class()(1000, venv.observation_space, venv.action_space, n_envs=2)
     # marked demonstrations: their actions are 5 (no online action can be), so a batch's share can be counted
-    marked = Demonstrations(d.obs, d.labels, np.full_like(d.actions, 5.0), d.rewards, d.next_obs, d.dones)
+    marked = Demonstrations(d.obs, d.labels, np.full_like(d.actions, 5.0), d.rewards, d.next_obs, d.dones, d.returns)
     buf.set_demonstrations(marked, 0.5)
     first = buf.sample(64, env=venv)  # the online buffer is empty: all from the demonstrations
     assert torch.all(first.actions == 5.0) and first.observations.dtype == torch.float32
@@ -104,7 +110,7 @@ def test_demo_replay_buffer_draws_its_share_of_demonstrations_and_keeps_them_out
     restored = pickle.loads(pickle.dumps(buf))
     assert restored.demos is None and restored.pos == buf.pos
     narrow = Demonstrations(np.zeros((4, 3)), np.zeros((4, 1)), np.zeros((4, 1)), np.zeros(4), np.zeros((4, 3)),
-                            np.zeros(4))  # fmt: skip
+                            np.zeros(4), np.zeros(4))  # fmt: skip
     with pytest.raises(ValueError, match="observation shape"):
         buf.set_demonstrations(narrow)
     with pytest.raises(ValueError, match="demo_ratio"):
@@ -150,6 +156,15 @@ def test_critic_pretraining_learns_the_values_and_leaves_the_actor():
     losses = model.pretrain_critic(600, batch_size=128)
     assert all(torch.equal(a, b) for a, b in zip(actor0, model.actor.parameters(), strict=True))
     assert len(losses) == 6 and losses[-1] < 0.5 * losses[0]
+    fitted = model.pretrain_critic(600, batch_size=128, target="returns")  # regression on the returns
+    assert fitted[-1] < 0.5 * fitted[0]
+    assert all(torch.equal(a, b) for a, b in zip(model.critic.parameters(), model.critic_target.parameters(),
+                                                 strict=True))  # fmt: skip
+    with pytest.raises(ValueError, match="'td' or 'returns'"):
+        model.pretrain_critic(1, target="mc")
+    model.replay_buffer.set_demonstrations(_demos(gamma=None)[1])
+    with pytest.raises(ValueError, match="with their returns"):
+        model.pretrain_critic(1, target="returns")
 
 
 def test_finetuning_cli_seeds_the_learner_and_records_it(tmp_path):

@@ -35,6 +35,11 @@ def test_reward_transforms_are_monotone_and_checked():
     for bad, match in ((("cube", 10.0), "one of"), (("log", 0.0), "positive"), (("log", float("nan")), "positive")):
         with pytest.raises(ValueError, match=match):
             RewardTransform(*bad)
+    gained = RewardTransform("log", 10.0, gain=0.01)
+    np.testing.assert_allclose(gained(r), 0.01 * log, rtol=1e-6)
+    assert gained.describe()["gain"] == 0.01 and "gain" not in RewardTransform("log", 10.0).describe()
+    with pytest.raises(ValueError, match="gain"):
+        RewardTransform("log", 10.0, gain=-1.0)
 
 
 def test_training_reward_is_transformed_and_the_evaluation_is_not():
