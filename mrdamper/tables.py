@@ -562,7 +562,7 @@ def _finetune_runs(data: dict[str, Any]) -> Rows:
 
     def settings(r: dict[str, Any]) -> str:
         s = r["settings"]
-        if s.get("td3bc_alpha") is None:
+        if max(r["timesteps"]) == 0:
             return "the clone (0 RL steps)"
         bc = "kept" if not s.get("bc_anneal") else f"annealed over {s['bc_anneal'] // 1000} k"
         return f"{s['policy']}, {s['reward']} reward, γ {s['gamma']:.3f}, α {s['td3bc_alpha']:g}, BC {bc}"
