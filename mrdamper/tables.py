@@ -584,3 +584,23 @@ def _critic_gradient(data: dict[str, Any]) -> Rows:
         for r in data["runs"]
     ]  # fmt: skip
     return ["run (checkpoint)", "steps", "sign agreement", "r", "RMS ∂Q/∂a", "RMS Q"], rows
+
+
+@register_table("float32-sensitivity", "docs/results/float32_sensitivity.json")
+def _float32_sensitivity(data: dict[str, Any]) -> Rows:
+    """``benchmarks/float32_sensitivity.py``: each agent's RMSE and max |e| (N) with its rows inferred together and
+    one by one (float32 rounding alone)."""
+    agents = list(data["table"])
+    scenarios = list(data["table"][agents[0]])
+    header = ["scenario", *(f"{a} {m} (N)" for a in agents for m in ("RMSE", "max |e|"))]
+    rows = []
+    for sc in scenarios:
+        cells = [sc]
+        for a in agents:
+            c = data["table"][a][sc]
+            t, o = c["together"], c["one by one"]
+            cells += [f"{t['rmse']:.2f} → {o['rmse']:.2f}", f"{t['max_error']:.1f} → {o['max_error']:.1f}"]
+        rows.append(cells)
+    change = data["largest_relative_change"]
+    rows.append(["largest relative change", *(f"{change[a][m]:.1%}" for a in agents for m in ("rmse", "max_error"))])
+    return header, rows
