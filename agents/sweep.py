@@ -41,7 +41,7 @@ from pathlib import Path
 from typing import Any
 
 from agents.policy import ALGORITHMS
-from agents.train import add_training_arguments, check_training_arguments, resolve_defaults
+from agents.train_cli import add_training_arguments, check_training_arguments, resolve_defaults
 from mr_env.safety import mask_credentials
 
 #: the environment variable that gives the Optuna storage when ``--storage`` is not on the command line

@@ -17,7 +17,7 @@ __all__ = ["SUBCOMMANDS", "build_parser", "main"]
 #: subcommand -> (module, one-line help)
 SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "evaluate": ("mrdamper.evaluate_cli", "every controller (cascade, baselines, RL agents) on the same scenarios"),
-    "train": ("agents.train", "train an RL agent (SAC, TD3, PPO, TQC; residual on the cascade or PID)"),
+    "train": ("agents.train_cli", "train an RL agent (SAC, TD3, PPO, TQC; residual on the cascade or PID)"),
     "sweep": ("agents.sweep", "Optuna hyperparameter sweep of an RL agent (journal file or RDB storage)"),
     "table1": ("controllers.table1", "reproduce the paper's Table I on the linear block (ESO-SMC, PID)"),
     "generate-data": ("mr_env.identification.generate", "write the identification data set from the virtual rig"),

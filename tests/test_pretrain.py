@@ -250,7 +250,7 @@ def test_named_training_mixes():
     import argparse
 
     from agents.envs import TRAINING_MIXES
-    from agents.train import _env_kwargs
+    from agents.train_cli import _env_kwargs
 
     assert _env_kwargs("coverage") == TRAINING_MIXES["coverage"]
     plants = {c.get("plant", "hammerstein") for c in TRAINING_MIXES["coverage"]}
@@ -298,9 +298,9 @@ def test_shipping_keeps_the_actions_and_drops_what_only_training_needs(tmp_path)
 
 
 def test_train_without_algo_trains_the_default_recipe(tmp_path):
-    """A bare ``mrdamper train`` is the shipped pure agent's recipe (agents.train.RECIPE); what the command line
+    """A bare ``mrdamper train`` is the shipped pure agent's recipe (agents.train_cli.RECIPE); what the command line
     gives replaces the recipe's value; with --algo the plain defaults stay."""
-    from agents.train import RECIPE
+    from agents.train_cli import RECIPE
 
     out = tmp_path / "recipe"
     argv = ["train", "--out", str(out), "--n-envs", "4", "--duration", "0.01", "--pretrain-samples", "200",

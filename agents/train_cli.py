@@ -1,0 +1,247 @@
+"""The ``mrdamper train`` command line: its options, their checks and the default recipe.
+
+    mrdamper train --out runs/mine                                   # the default recipe (RECIPE)
+    mrdamper train --algo sac --timesteps 200000 --out runs/sac      # an algorithm of one's own choice
+
+The training itself is :func:`agents.train.train`; this module turns a command line into its settings:
+:func:`add_arguments` (``mrdamper train``'s options; :func:`add_training_arguments` the ones ``mrdamper sweep``
+shares), :func:`resolve_defaults` (without ``--algo``, :data:`RECIPE`) and :func:`check_training_arguments` (a
+clear error for each setting out of range).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+from agents.policy import ALGORITHMS, MODEL_FILE, STATS_FILE
+from agents.pretrain import EXPERTS
+from agents.residual import DEFAULT_RESIDUAL_SCALE, RESIDUAL_BASES
+from agents.reward import REWARD_KINDS
+from agents.train import HYPERPARAMS, train
+from mr_env.observation import ENCODINGS
+
+
+def _env_kwargs(text: str) -> dict[str, Any] | list[dict[str, Any]]:
+    """A JSON object (one configuration), a non-empty list of them (a mix sharing the rows) or the name of a
+    mix in :data:`agents.envs.TRAINING_MIXES`."""
+    from agents.envs import TRAINING_MIXES
+
+    if text in TRAINING_MIXES:
+        return [dict(c) for c in TRAINING_MIXES[text]]
+    try:
+        value = json.loads(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(
+            f"--env-kwargs must be a JSON object or a list of objects, got {text!r} ({exc})"
+        ) from None
+    if isinstance(value, list) and value and all(isinstance(v, dict) for v in value):
+        return value
+    if not isinstance(value, dict):
+        raise argparse.ArgumentTypeError(
+            f"--env-kwargs must be a JSON object or a non-empty list of objects, got {text!r}"
+        )
+    return value
+
+
+#: what ``mrdamper train`` trains without ``--algo`` (and without ``--residual``): the best pure-agent recipe measured
+#: on v1 (docs/rl.md, "The shipped agents": behaviour cloning + 5 DAgger rounds on the cascade, 16 samples of
+#: history at 10 kHz, both plants, reachable and the paper's references); each setting given on the command line
+#: replaces its value here
+RECIPE: dict[str, Any] = {
+    "algo": "td3", "config": HYPERPARAMS / "td3-bc.yml", "pretrain": "cascade", "pretrain_iterations": 5,
+    "pretrain_epochs": 3, "action_repeat": 1, "history": 16, "history_encoding": "diff", "timesteps": 0,
+    "env_kwargs": "coverage",
+}  # fmt: skip
+#: the same settings' defaults with ``--algo`` (a run of one's own: nothing added)
+PLAIN_DEFAULTS: dict[str, Any] = {
+    "pretrain": "none", "pretrain_iterations": 4, "pretrain_epochs": 2, "action_repeat": 5, "history_encoding": "raw",
+    "env_kwargs": {},
+}  # fmt: skip
+
+
+def resolve_defaults(args: argparse.Namespace) -> argparse.Namespace:
+    """Fill the settings the command line left out (None): :data:`RECIPE`'s without ``--algo`` (TD3, with a
+    residual base the plain defaults), else :data:`PLAIN_DEFAULTS`. Returns ``args``, changed in place."""
+    recipe = getattr(args, "algo", None) is None and getattr(args, "residual", "none") == "none"
+    if getattr(args, "algo", None) is None:
+        args.algo = "td3"
+    for name, value in (RECIPE if recipe else PLAIN_DEFAULTS).items():
+        if getattr(args, name, None) is None:
+            setattr(args, name, _env_kwargs(value) if name == "env_kwargs" and isinstance(value, str) else value)
+    for name, value in PLAIN_DEFAULTS.items():  # what the recipe leaves (a residual run without --algo)
+        if getattr(args, name, None) is None:
+            setattr(args, name, value)
+    return args
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--algo",
+        type=str.lower,
+        choices=ALGORITHMS,
+        help="the algorithm; without it, the default recipe (agents.train_cli.RECIPE: TD3 cloned from the cascade "
+        "with DAgger, 16 samples of history at 10 kHz, both plants; about 17 min on 2 cores)",
+    )
+    parser.add_argument("--config", type=Path, help="rl-zoo3 hyperparameter YAML (default agents/hyperparams/ALGO.yml)")
+    parser.add_argument("--out", type=Path, required=True, help="output folder")
+    parser.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue the run in --out from its newest complete checkpoint, up to --timesteps steps in all (loads its "
+        "pickles: needs --trust-pickle)",
+    )
+    parser.add_argument(
+        "--trust-pickle",
+        action="store_true",
+        help=f"let --resume load {MODEL_FILE} and {STATS_FILE} (pickle: runs the code they carry; for runs you trust)",
+    )
+    add_training_arguments(parser)
+
+
+def add_training_arguments(parser: argparse.ArgumentParser) -> None:
+    """The settings of one training run that ``mrdamper sweep`` shares."""
+    parser.add_argument("--residual", default="none", choices=RESIDUAL_BASES, help="base policy of a residual agent")
+    parser.add_argument(
+        "--residual-scale", type=float, default=DEFAULT_RESIDUAL_SCALE, help="bound of the residual correction"
+    )
+    parser.add_argument(
+        "--timesteps",
+        type=int,
+        help="the run's agent steps in all, a resumed run's included (default: the YAML's n_timesteps)",
+    )
+    parser.add_argument("--seed", type=int, default=0, help="seed of the run (default 0)")
+    parser.add_argument("--n-envs", type=int, help="rows of the vector env (default: the YAML's n_envs)")
+    parser.add_argument(
+        "--action-repeat", type=int, help="env steps per agent action (default 5; the default recipe's: 1)"
+    )
+    parser.add_argument("--horizon", type=float, help="set γ for a horizon of this many seconds (e.g. 0.02)")
+    parser.add_argument(
+        "--history", type=int, help="observations the agent sees at once (default: the YAML's frame_stack, or 1)"
+    )
+    parser.add_argument(
+        "--history-stride", type=int, default=1, help="env steps between two observations of the history (default 1)"
+    )
+    parser.add_argument(
+        "--history-encoding",
+        choices=ENCODINGS,
+        help="'raw' observations (default), or 'diff': the newest and the differences between successive ones "
+        "(the default recipe's)",
+    )
+    parser.add_argument(
+        "--reward",
+        choices=REWARD_KINDS,
+        default="env",
+        help="training reward transform (agents.reward): the env's, 'scale' -(e/e0)^2, 'log' -log(1+(e/e0)^2)",
+    )
+    parser.add_argument("--reward-error-scale", type=float, default=10.0, help="e0 of --reward, in N (default 10)")
+    parser.add_argument(
+        "--reward-gain", type=float, default=1.0, help="factor on the training reward (e.g. 1 - γ; default 1)"
+    )
+    parser.add_argument(
+        "--pretrain",
+        choices=("none", *EXPERTS),
+        help="behaviour cloning + DAgger on this expert's labels before RL (agents.pretrain; default none, the "
+        "default recipe's: cascade)",
+    )
+    parser.add_argument(
+        "--pretrain-iterations", type=int, help="DAgger rounds after the first fit (default 4; the recipe's: 5)"
+    )
+    parser.add_argument("--pretrain-samples", type=int, default=300_000, help="agent decisions collected per round")
+    parser.add_argument(
+        "--pretrain-epochs", type=int, help="passes over the aggregate per round (default 2; the recipe's: 3)"
+    )
+    parser.add_argument(
+        "--critic-warmup", type=int, default=0, help="steps of fine-tuning with the pretrained actor frozen"
+    )
+    parser.add_argument("--bc-weight", type=float, default=1.0, help="weight of the BC term in fine-tuning")
+    parser.add_argument(
+        "--bc-anneal", type=int, default=0, help="steps after the warm-up over which it anneals to 0 (0: constant)"
+    )
+    parser.add_argument(
+        "--td3bc-alpha", type=float, default=2.5, help="TD3+BC's α: the Q term's weight against the BC term's"
+    )
+    parser.add_argument(
+        "--demo-ratio",
+        type=float,
+        default=0.5,
+        help="share of every off-policy batch drawn from the pretraining's transitions (RLPD: 0.5; 0: none)",
+    )
+    parser.add_argument(
+        "--critic-pretrain-steps",
+        type=int,
+        default=0,
+        help="TD3: critic updates on the demonstrations, actor frozen, before the first step online (default 0)",
+    )
+    parser.add_argument(
+        "--critic-pretrain-target",
+        choices=("td", "returns"),
+        default="td",
+        help="what the critic pretrains on: TD targets (default) or the demonstrations' Monte Carlo returns",
+    )
+    parser.add_argument(
+        "--init-from",
+        type=Path,
+        help="fine-tune the pure TD3 agent in this folder (its actor.npz, no pickle) instead of cloning anew; "
+        "--pretrain names the expert whose demonstrations seed the learner",
+    )
+    parser.add_argument(
+        "--duration", type=float, help="episode length of every training configuration, s (default: theirs, 0.5 s)"
+    )
+    parser.add_argument(
+        "--env-kwargs",
+        type=_env_kwargs,
+        help="JSON overrides of the training env; a list of objects is a mix sharing the rows; or a named mix: "
+        "coverage (both plants, reachable and the paper's sine references; the default recipe's), rig-mismatch "
+        "(rigs, perturbed rigs)",
+    )
+    parser.add_argument("--eval-freq", type=int, default=20000, help="agent steps between evaluations")
+    parser.add_argument("--eval-seeds", type=int, default=2, help="episodes per evaluation (fixed seeds)")
+    parser.add_argument("--checkpoint-freq", type=int, default=50000, help="agent steps between checkpoints")
+    parser.add_argument("--keep-checkpoints", type=int, default=2, help="newest checkpoints kept (default 2; 0: all)")
+    parser.add_argument(
+        "--threads",
+        type=int,
+        help="torch CPU threads (default: torch's own, one per core); 1 when several runs share the cores",
+    )
+    parser.add_argument("--no-progress", dest="progress", action="store_false", help="no progress bar")
+
+
+def check_training_arguments(args: argparse.Namespace) -> None:
+    """``SystemExit`` with a clear message for out-of-range settings."""
+    for name in ("timesteps", "n_envs", "eval_seeds", "history", "threads", "history_stride", "checkpoint_freq"):
+        value = getattr(args, name)
+        least = 0 if name == "timesteps" and args.pretrain != "none" else 1  # pretraining alone: 0 RL steps
+        if value is not None and value < least:
+            raise SystemExit(f"--{name.replace('_', '-')} must be at least {least}")
+    for name in ("pretrain_iterations", "critic_warmup", "bc_anneal", "keep_checkpoints", "critic_pretrain_steps"):
+        if getattr(args, name) < 0:
+            raise SystemExit(f"--{name.replace('_', '-')} must be at least 0")
+    for name in ("pretrain_samples", "pretrain_epochs"):
+        if getattr(args, name) < 1:
+            raise SystemExit(f"--{name.replace('_', '-')} must be at least 1")
+    if not (args.bc_weight >= 0 and math.isfinite(args.bc_weight)):
+        raise SystemExit("--bc-weight must be a finite number >= 0")
+    if args.horizon is not None and not args.horizon > 0:
+        raise SystemExit("--horizon must be a positive number of seconds")
+    if not 0.0 <= args.demo_ratio <= 1.0:
+        raise SystemExit(f"--demo-ratio must lie in [0, 1], got {args.demo_ratio}")
+    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
+        raise SystemExit(f"--duration must be a positive number of seconds, got {args.duration}")
+    if args.init_from is not None and (args.pretrain == "none" or getattr(args, "resume", False)):
+        raise SystemExit("--init-from needs --pretrain EXPERT (its demonstrations seed the learner), not --resume")
+    if args.critic_pretrain_steps and args.pretrain == "none":
+        raise SystemExit("--critic-pretrain-steps needs --pretrain: the critic pretrains on its demonstrations")
+
+
+def run(args: argparse.Namespace) -> int:
+    resolve_defaults(args)
+    check_training_arguments(args)
+    try:
+        train(args)
+    except ValueError as exc:
+        raise SystemExit(f"mrdamper train: {exc}") from None
+    return 0
