@@ -1,8 +1,6 @@
 """The virtual rig (RIG.md's modified Bouc–Wen model) and the piston excitations."""
 
-import importlib.util
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -292,19 +290,9 @@ def test_no_excitation():
 
 # ---------------------------------------------------------------------------------------------- measured
 
-ROOT = Path(__file__).resolve().parents[1]
-BENCH = ROOT / "benchmarks" / "rig_vs_measured.py"
 
-
-def _bench():
-    spec = importlib.util.spec_from_file_location("rig_vs_measured", BENCH)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
-def test_rig_against_measured_short_tests():
-    bench = _bench()
+def test_rig_against_measured_short_tests(load_benchmark):
+    bench = load_benchmark("rig_vs_measured")
     if not bench.DEFAULT_DATA.is_dir():
         pytest.skip("measured data folder not present")
     from mr_env.identification.data import read_utfsm

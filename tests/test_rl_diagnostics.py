@@ -3,28 +3,17 @@ float32 sensitivity to how its rows are blocked."""
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
-
 import numpy as np
 import pytest
 
 from mrdamper.cli import main
 from mrdamper.scenarios import Scenario
 
-ROOT = Path(__file__).resolve().parents[1]
 TINY = ["--n-envs", "2", "--env-kwargs", '{"duration": 0.01}', "--eval-freq", "256", "--eval-seeds", "1"]
 
 
-def _load(name: str):
-    spec = importlib.util.spec_from_file_location(name, ROOT / "benchmarks" / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-def test_critic_gradient_compares_dq_da_with_the_cascades_correction(tmp_path, capsys):
-    bench = _load("critic_gradient")
+def test_critic_gradient_compares_dq_da_with_the_cascades_correction(tmp_path, capsys, load_benchmark):
+    bench = load_benchmark("critic_gradient")
     run = tmp_path / "run"
     argv = ["train", "--algo", "td3", "--timesteps", "64", "--action-repeat", "1", "--history", "2",
             "--pretrain", "cascade", "--pretrain-samples", "200", "--pretrain-iterations", "0",
@@ -39,8 +28,8 @@ def test_critic_gradient_compares_dq_da_with_the_cascades_correction(tmp_path, c
     assert "sign agreement" in capsys.readouterr().out
 
 
-def test_float32_sensitivity_runs_both_blockings_on_the_same_episodes():
-    bench = _load("float32_sensitivity")
+def test_float32_sensitivity_runs_both_blockings_on_the_same_episodes(load_benchmark):
+    bench = load_benchmark("float32_sensitivity")
     scenario = Scenario("hammerstein", "reachable", "road", "paper", "none")
     cell = bench.sensitivity("residual-td3", scenario, seeds=2, duration=0.2)
     assert set(cell) == set(bench.BLOCKINGS)

@@ -78,13 +78,8 @@ def test_cli_dispatches_and_plots(tmp_path: Path) -> None:
     assert sorted(p.name for p in tmp_path.iterdir()) == ["table1_step.png", "table1_triangle.png"]
 
 
-def test_benchmark_script_uses_the_same_function(capsys: pytest.CaptureFixture[str]) -> None:
-    import importlib.util
-
-    path = Path(__file__).resolve().parents[1] / "benchmarks" / "table1.py"
-    spec = importlib.util.spec_from_file_location("bench_table1", path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+def test_benchmark_script_uses_the_same_function(capsys: pytest.CaptureFixture[str], load_benchmark) -> None:
+    module = load_benchmark("table1")
     assert module.main(["--no-progress", "--signals", "step", "--controllers", "pid", "--duration", "0.52"]) == 0
     assert "Step" in capsys.readouterr().out
 
