@@ -84,7 +84,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         type=str.lower,
         choices=ALGORITHMS,
         help="the algorithm; without it, the default recipe (agents.train_cli.RECIPE: TD3 cloned from the cascade "
-        "with DAgger, 16 samples of history at 10 kHz, both plants; about 17 min on 2 cores)",
+        "with DAgger, 16 samples of history at 10 kHz, both plants; 9.5–17 min on 2 cores)",
     )
     parser.add_argument("--config", type=Path, help="rl-zoo3 hyperparameter YAML (default agents/hyperparams/ALGO.yml)")
     parser.add_argument("--out", type=Path, required=True, help="output folder")
