@@ -21,7 +21,9 @@ Every ``block`` samples, over the next ``horizon`` samples (both ≤ the env's `
    between the bounds where the model is wrong, e.g. on the rig) subject to 0 ≤ q ≤ I_max: Gauss–Newton on the
    quadratic-in-c model (``iterations`` steps from the shifted previous plan), each step a box-constrained
    least-squares problem of ``horizon / block`` variables solved by an active-set method. The first block is
-   applied, then the horizon recedes.
+   applied, then the horizon recedes. The previewed reference is first clipped to the band the model itself
+   predicts over the horizon (0 A or I_max held from the present state): the env's preview is the raw reference,
+   part of which no current can reach (``project``).
 
 On the linear block (``plant="linear"``, the action a force command) w is the command itself and the problem is a
 convex QP (one Gauss–Newton step is exact): Table I's references with preview.
@@ -107,6 +109,9 @@ class MpcPolicy(ObservationPolicy):
         iterations: Gauss–Newton steps per solve.
         smoothing: μ, the move penalty's weight on the same relative scale.
         preview_motion: whether the env's preview carries the motion (needed on a current-driven plant).
+        project: track the preview clipped to the band the model predicts over the horizon (current-driven plants;
+            default True): the forces from the present state with 0 A or I_max held. The env's preview is the raw
+            reference (v1), and the part of it no current can reach would otherwise pull the plan.
     """
 
     def __init__(
@@ -121,6 +126,7 @@ class MpcPolicy(ObservationPolicy):
         iterations: int = 1,
         smoothing: float = DEFAULT_SMOOTHING,
         preview_motion: bool = True,
+        project: bool = True,
     ) -> None:
         super().__init__(interface)
         self.observer = observer
@@ -138,6 +144,8 @@ class MpcPolicy(ObservationPolicy):
         if not (smoothing >= 0):
             raise ValueError(f"smoothing must be >= 0, got {smoothing!r}")
         self.regularization, self.iterations, self.smoothing = float(regularization), int(iterations), float(smoothing)
+        #: track the preview projected onto the band the model predicts (current-driven plants only)
+        self.project = bool(project) and forward is not None
         # the move penalty Σ_b (q_b - q_{b-1})², q_{-1} the current applied last: DᵀD, D the first difference
         D = np.eye(m) - np.eye(m, k=-1)
         self._DtD = D.T @ D
@@ -159,6 +167,8 @@ class MpcPolicy(ObservationPolicy):
             self._lag_free = rho ** np.arange(1, N + 1)
             self._lag = lfilter([1.0 - rho], [1.0, -rho], blocks, axis=0)
             self._H = forward.n_hidden
+            #: the lag's response over the horizon to one current held in every block (a constant plan)
+            self._lag_hold = self._lag.sum(axis=1)
         else:
             self._lag_free, self._lag, self._H = np.zeros(N), blocks, 0
         # preview layout: F* at 1..P, then x and ẋ at 1..P (motion needed on a current-driven plant)
@@ -194,6 +204,7 @@ class MpcPolicy(ObservationPolicy):
         regularization: float = DEFAULT_REGULARIZATION,
         iterations: int = 1,
         smoothing: float = DEFAULT_SMOOTHING,
+        project: bool = True,
     ) -> MpcPolicy:
         """Build from an env with ``preview`` (current-driven or linear).
 
@@ -204,6 +215,7 @@ class MpcPolicy(ObservationPolicy):
             omega_o: ESO bandwidth (rad/s), default the cascade's 0.16 / ts.
             block: samples per block and between re-solves.
             horizon: the prediction horizon (s), at most the preview; rounded down to whole blocks.
+            project: clip the preview to the model's band (see the class).
         """
         interface = env_interface(env)
         cfg = getattr(getattr(env, "unwrapped", env), "config", None)
@@ -234,6 +246,7 @@ class MpcPolicy(ObservationPolicy):
             iterations,
             smoothing,
             cfg.preview_motion,
+            project,
         )
 
     @property
@@ -316,6 +329,8 @@ class MpcPolicy(ObservationPolicy):
             ring = row[self._ring].reshape(self.preview, 3)
             coef = ring[(k + np.arange(N)) % self.preview]
             u_free = self._lag_free * row[self._u]
+            if self.project:
+                ref = self._project(ref, free, coef, u_free)
         for _ in range(self.iterations):
             if self.forward is not None:
                 c = (u_free + L @ q) * self.inv_is
@@ -340,6 +355,17 @@ class MpcPolicy(ObservationPolicy):
         self.solve_seconds += time.perf_counter() - tic
         self.solves += 1
 
+    def _project(self, ref: np.ndarray, free: np.ndarray, coef: np.ndarray, u_free: np.ndarray) -> np.ndarray:
+        """The previewed reference clipped to the band the model predicts over the horizon: the forces from the
+        present state (ẑ, δ̂ held, the coil lag's u) under 0 A and I_max held from now. The preview is the raw
+        reference (v1); the part of it no current can reach would otherwise pull the plan (the band is the
+        controller's own prediction, never the plant's)."""
+        edges = []
+        for held in (0.0, self.high):
+            c = (u_free + self._lag_hold * held) * self.inv_is
+            edges.append(free + lfilter(self.num, self.den, coef[:, 0] + c * (coef[:, 1] + c * coef[:, 2])))
+        return np.clip(ref, np.minimum(*edges), np.maximum(*edges))
+
 
 class CausalMpcPolicy(MpcPolicy):
     """``mpc`` without preview: the same MPC, its preview predicted from the present samples.
@@ -353,14 +379,16 @@ class CausalMpcPolicy(MpcPolicy):
     and handed to :class:`MpcPolicy` in place of the env's preview. Nothing reads the future (an env's preview, if
     it has one, is ignored): it is the causal baseline a learned controller without preview has to beat.
 
-    Args: those of :class:`MpcPolicy` but ``preview``: ``horizon`` (samples) is also the prediction's length.
+    Args: those of :class:`MpcPolicy` but ``preview``: ``horizon`` (samples) is also the prediction's length;
+    ``project`` defaults to False (see :meth:`from_env`).
     State per row: :class:`MpcPolicy`'s, then ẋ_{k−1}.
     """
 
-    def __init__(self, interface: EnvInterface, observer: ExtendedStateObserver, horizon: int, **kwargs: Any) -> None:
+    def __init__(self, interface: EnvInterface, observer: ExtendedStateObserver, horizon: int, project: bool = False,
+                 **kwargs: Any) -> None:  # fmt: skip
         horizon = int(horizon)
         full = replace(interface, obs_dim=N_OBS + 3 * horizon)  # the layout the extrapolation fills
-        super().__init__(full, observer, horizon, horizon=horizon, preview_motion=True, **kwargs)
+        super().__init__(full, observer, horizon, horizon=horizon, preview_motion=True, project=project, **kwargs)
         self.obs_dim = interface.obs_dim  # an env's preview, if it has one, is not read
         self._inner_dim = self.state_dim
         self.state_dim += 1
@@ -371,9 +399,11 @@ class CausalMpcPolicy(MpcPolicy):
     def from_env(cls, env: Any, forward: GatedModel | str | Path = "forward", omega_o: float | None = None,
                  block: int = DEFAULT_BLOCK, horizon: float = DEFAULT_HORIZON,
                  regularization: float = DEFAULT_REGULARIZATION, iterations: int = 1,
-                 smoothing: float = DEFAULT_SMOOTHING) -> CausalMpcPolicy:  # fmt: skip
+                 smoothing: float = DEFAULT_SMOOTHING, project: bool = False) -> CausalMpcPolicy:  # fmt: skip
         """Build from an env without ``preview`` (current-driven); the arguments are :meth:`MpcPolicy.from_env`'s
-        (``horizon`` in s, rounded down to whole blocks)."""
+        (``horizon`` in s, rounded down to whole blocks). ``project`` is off by default here: clipping the
+        extrapolated reference to a band predicted on the extrapolated motion costs more than it gains at the
+        higher velocities and on the road (``benchmarks/mpc_projection.py``)."""
         interface = env_interface(env)
         ts = interface.ts
         if interface.action_unit != "A":
@@ -385,8 +415,8 @@ class CausalMpcPolicy(MpcPolicy):
                                                    else omega_o)  # fmt: skip
         steps = int(round(horizon / ts))
         steps -= steps % block
-        return cls(interface, observer, steps or block, forward=model, block=block, regularization=regularization,
-                   iterations=iterations, smoothing=smoothing)  # fmt: skip
+        return cls(interface, observer, steps or block, project, forward=model, block=block,
+                   regularization=regularization, iterations=iterations, smoothing=smoothing)  # fmt: skip
 
     def physical(self, observation: np.ndarray) -> np.ndarray:
         """The first 8 entries in SI units (:meth:`ObservationPolicy.physical`): the preview, if any, is not read."""

@@ -7,6 +7,7 @@ import operator
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, replace
 from enum import IntEnum
+from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
@@ -16,6 +17,7 @@ from gymnasium.envs.registration import EnvSpec
 
 from mr_env import ENV_VERSION, SIGNALS_VERSION, env_id
 from mr_env.episode import MEMORY, EpisodeSignals, check_episode_memory
+from mr_env.nominal_band import NominalBand, check_band_observation
 from mr_env.plants import Plant, PlantVariation, make_plant, make_variation
 from mr_env.plants.base import check_current_max
 from mr_env.signals import SignalLike, make_disturbance, make_excitation, make_reference
@@ -84,6 +86,8 @@ class EnvConfig:
         action_rate_weight: float = 0.0,
         preview: int | Sequence[int] | None = None,
         preview_motion: bool = True,
+        band_observation: str | None = None,
+        band_model: str | Path | None = None,
         version: int = ENV_VERSION,
     ) -> None:
         #: the env's version (the registered id passes it): 0 observes the feasible reference and its central
@@ -141,8 +145,11 @@ class EnvConfig:
         )
         #: 1 / scale of each preview entry: F*(t + j ts) for j in preview, then x, then ẋ ahead
         self.preview_inv_scales = 1.0 / preview_scales(s, self.preview.size, self.preview_motion)
-        #: length of the observation vector: the 8 entries of OBS, then the preview
-        self.obs_dim = len(OBS) + self.preview_inv_scales.size
+        #: the nominal model of the opt-in band entries (None without them, :mod:`mr_env.nominal_band`)
+        self.band_model = check_band_observation(band_observation, band_model, plant, self.plant_kwargs)
+        self.band_observation = band_observation
+        #: length of the observation vector: the 8 entries of OBS, the preview, then the band (2 with the option)
+        self.obs_dim = len(OBS) + self.preview_inv_scales.size + 2 * (self.band_model is not None)
 
     def preview_index(self, k: np.ndarray | int) -> np.ndarray:
         """Sample indices k + j (clamped at the episode's last sample) of the preview at sample ``k`` (int or (n,))."""
@@ -157,6 +164,17 @@ class EnvConfig:
                 f"{type(plant).__name__} does not"
             )
         return plant
+
+    def make_band(self, plant: Plant, n: int) -> NominalBand | None:
+        """The nominal band of ``n`` rows for the observation's band entries, or None without them."""
+        if self.band_model is None:
+            return None
+        if getattr(plant, "current_max", None) is None:
+            raise ValueError(
+                f"band_observation='nominal' is for current-driven plants (the band of 0 A … I_max); "
+                f"{type(plant).__name__} has no current_max"
+            )
+        return NominalBand(self.band_model, self.ts, n, plant.current_max)
 
     def make_episodes(self, plant: Plant, n: int) -> EpisodeSignals:
         """The per-episode signal arrays for ``n`` rows."""
@@ -295,6 +313,16 @@ class MRDamperForceTrackingEnv(PlantActionMap, gym.Env):
     | 8+P … 7+2P        | x(t + j_i ts), piston displacement ahead  | displacement = 0.037 m |
     | 8+2P … 7+3P       | ẋ(t + j_i ts), piston velocity ahead      | velocity = 0.6 m/s     |
 
+    **Band** (``band_observation="nominal"``, default None): the reachable band as a controller holding the nominal
+    identified model computes it — the model run from rest at 0 A and at I_max on the measured motion, δ = 0, no
+    variation (:mod:`mr_env.nominal_band`) — appended after the preview. Never the band of the plant stepped: on the
+    rig, under plant variation or δ it differs from the band ``info`` reports and the reward scores.
+
+    | Num               | Observation                                                   | Scale (default) |
+    |-------------------|---------------------------------------------------------------|-----------------|
+    | last − 1          | the nominal model's force at t_k with 0 A or I_max held, the lower | force = 3000 N |
+    | last              | the same, the higher                                          | force = 3000 N  |
+
     For learning controllers, which cannot see the force's dynamics behind G(s) in one observation,
     :class:`mr_env.observation.HistoryObservation` (``length``, ``stride``, ``encoding="raw" | "diff"``) gives the
     last ``length`` observations ``stride`` samples apart — all of it measurable on a rig (load cell,
@@ -370,6 +398,10 @@ class MRDamperForceTrackingEnv(PlantActionMap, gym.Env):
     * ``obs_scales``: an :class:`ObservationScales` or a dict of its fields.
     * ``preview``: None (default), an int P (the next P samples) or a sequence of sample offsets j ≥ 1 whose
       reference (and, with ``preview_motion=True``, the default, piston motion) join the observation (table above).
+    * ``band_observation``: None (default) or ``"nominal"``: the band entries above. ``band_model``: the nominal
+      model's file or shipped name; default the Hammerstein plant's own model, and for ``"rig"`` the shipped
+      ``"forward"`` model identified from it; the linear block (a force command) or a plant instance without
+      ``band_model`` is a ``ValueError``.
     * ``force_noise_std``: load-cell noise on the measured force (N, default 0).
     * ``version``: the observation's version, 0 or 1; the registered id sets it (``MRDamperForceTracking-v1``: 1).
     * ``action_rate_weight``: weight of the action-rate penalty (default 0).
@@ -420,6 +452,7 @@ class MRDamperForceTrackingEnv(PlantActionMap, gym.Env):
         # 1-D views of row 0 for render() (the arrays are refilled in place at every reset)
         self._ref, self._ref_raw = ep.views["reference"][0], ep.views["reference_raw"][0]
         self._step_plant = getattr(self.plant, "step_scalar", None) or self._step_batched
+        self._band = cfg.make_band(self.plant, 1)
         self._memory: tuple[list[float], ...] | None = None  # the plant's memory of this episode (see reset)
         self._f: dict[str, list[float]] = {}  # this episode's series as floats (see reset)
         self._inv_f = cfg.inv_scales.tolist()
@@ -440,6 +473,8 @@ class MRDamperForceTrackingEnv(PlantActionMap, gym.Env):
         ep = self.episode
         ep.draw(self._row, [self.np_random])
         self.plant.reset(self._row, None if ep.plant_scales is None else ep.plant_scales[self._row])
+        if self._band is not None:
+            self._band.reset(self._row)
         # The step reads this episode's row as Python floats: indexing a list and float arithmetic cost a
         # fraction of NumPy scalars' (the same IEEE operations, so bitwise what the vector env computes).
         # A series shared by every episode (a deterministic component's) is converted once; one evaluated a
@@ -481,6 +516,9 @@ class MRDamperForceTrackingEnv(PlantActionMap, gym.Env):
         else:
             x, v = f["x"], f["v"]
             force = self._step_plant(u, f["delta"][k], x[k], v[k], x[k + 1], v[k + 1])
+        if self._band is not None:
+            x, v = f["x"], f["v"]
+            self._band.step(x[k], v[k], x[k + 1], v[k + 1])
         self._force = force
         self._action_hist[k] = u
         self._k = k = k + 1
@@ -561,15 +599,20 @@ class MRDamperForceTrackingEnv(PlantActionMap, gym.Env):
             self._prev_action * inv[7],
         )
         obs = np.array([b if y > b else (-b if y < -b else y) for y in values], dtype=np.float32)
-        if not self._preview:
+        if not self._preview and self._band is None:
             return obs
-        ep, cfg = self.episode, self.config
-        ep.advance(self._row + k, int(cfg.preview[-1]))
-        idx = cfg.preview_index(k)
-        views = ep.views  # as far as evaluated (the property would evaluate the whole episode at every step)
-        ahead = [views[cfg.observed_reference][0, idx]] + [views["x"][0, idx], views["v"][0, idx]] * cfg.preview_motion
-        ahead = np.concatenate(ahead) * cfg.preview_inv_scales
-        return np.concatenate([obs, np.clip(ahead, -b, b).astype(np.float32)])
+        parts = [obs]
+        if self._preview:
+            ep, cfg = self.episode, self.config
+            ep.advance(self._row + k, int(cfg.preview[-1]))
+            idx = cfg.preview_index(k)
+            views = ep.views  # as far as evaluated (the property would evaluate the whole episode at every step)
+            series = [views[cfg.observed_reference]] + [views["x"], views["v"]] * cfg.preview_motion
+            ahead = np.concatenate([q[0, idx] for q in series]) * cfg.preview_inv_scales
+            parts.append(np.clip(ahead, -b, b).astype(np.float32))
+        if self._band is not None:
+            parts.append(band_entries(self._band, inv[0]).reshape(-1))
+        return np.concatenate(parts)
 
     def _info(self) -> dict[str, float]:
         k, f = self._k, self._f
@@ -591,6 +634,12 @@ class MRDamperForceTrackingEnv(PlantActionMap, gym.Env):
             "v": f["v"][k],
             "infeasible_fraction": float(self.episode.infeasible_so_far[0]),
         }
+
+
+def band_entries(band: NominalBand, inv_force: float) -> np.ndarray:
+    """The observation's band entries (n, 2): the nominal band's low and high edge, scaled and clipped, float32."""
+    edges = np.stack([band.low, band.high], axis=1) * inv_force
+    return np.clip(edges, -OBS_BOUND, OBS_BOUND).astype(np.float32)
 
 
 def check_step(k: int, n_steps: int) -> int:

@@ -28,7 +28,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from mr_env import SIGNALS_VERSION
-from mr_env.env import OBS, OBS_BOUND, EnvConfig, PlantActionMap
+from mr_env.env import OBS, OBS_BOUND, EnvConfig, PlantActionMap, band_entries
 
 INFO_KEYS = (
     "reference", "reference_raw", "band_low", "band_high", "force", "error", "action_physical", "infeasible_fraction"
@@ -58,6 +58,7 @@ class MRDamperForceTrackingVectorEnv(PlantActionMap, VectorEnv):
         self.ts, self.n_steps, self.obs_scales = cfg.ts, cfg.n_steps, cfg.obs_scales
         self.plant = cfg.make_plant(n)
         self.episode = cfg.make_episodes(self.plant, n)
+        self._band = cfg.make_band(self.plant, n)
         self.single_action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
         self.single_observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, shape=(cfg.obs_dim,), dtype=np.float32)
         self.action_space = batch_space(self.single_action_space, n)
@@ -114,6 +115,8 @@ class MRDamperForceTrackingVectorEnv(PlantActionMap, VectorEnv):
         ep = self.episode
         ep.draw(rows, self._rngs, sources)
         self.plant.reset(rows, None if ep.plant_scales is None else ep.plant_scales[rows])
+        if self._band is not None:
+            self._band.reset(rows)
         self._force[rows] = self.plant.force[rows]
         self._k[rows] = 0
         self._prev[rows] = 0.0
@@ -162,6 +165,8 @@ class MRDamperForceTrackingVectorEnv(PlantActionMap, VectorEnv):
             force = self.plant.step_memory(u, s["delta"][i0], s["a0"][i0], s["a1"][i0], s["a2"][i0])
         else:
             force = self.plant.step(u, s["delta"][i0], s["x"][i0], s["v"][i0], s["x"][i1], s["v"][i1])
+        if self._band is not None:
+            self._band.step(s["x"][i0], s["v"][i0], s["x"][i1], s["v"][i1])
         self._force[:] = force
         self._k, self._at = k + 1, i1
         reward = self._reward(a)
@@ -222,9 +227,14 @@ class MRDamperForceTrackingVectorEnv(PlantActionMap, VectorEnv):
         obs[OBS.PREV_ACTION] = self._prev
         obs *= self._inv_col
         np.minimum(np.maximum(obs, -OBS_BOUND, out=obs), OBS_BOUND, out=obs)
-        if not self.config.preview.size:
+        if not self.config.preview.size and self._band is None:
             return obs.T.astype(np.float32, order="C")
-        return np.concatenate([obs.T, self._preview()], axis=1).astype(np.float32)
+        parts = [obs.T.astype(np.float32)]
+        if self.config.preview.size:
+            parts.append(self._preview().astype(np.float32))
+        if self._band is not None:
+            parts.append(band_entries(self._band, self.config.inv_scales[OBS.REF]))
+        return np.concatenate(parts, axis=1)
 
     def _backward_rates(self, raw: np.ndarray, ref: np.ndarray, rate: np.ndarray, acc: np.ndarray) -> None:
         """F*' ≈ (F*_k − F*_{k−1}) / ts and F*'' ≈ (F*'_k − F*'_{k−1}) / ts into ``rate``, ``acc`` (n,) for every

@@ -38,12 +38,14 @@ PLANTS = [
 ]
 
 
-@pytest.mark.parametrize("reference", ["sine", "random_multisine"])
-def test_reference_entries_do_not_depend_on_the_plant_stepped(reference):
-    kw = {"reference": reference, "excitation": "road", "duration": DURATION}
+@pytest.mark.parametrize("reference, band", [("sine", None), ("random_multisine", None), ("sine", "nominal")])
+def test_reference_entries_do_not_depend_on_the_plant_stepped(reference, band):
+    kw = {"reference": reference, "excitation": "road", "duration": DURATION, "band_observation": band}
+    # with the opt-in band, its two entries (the last) are the nominal model's: the same for every plant stepped
+    entries = REF_ENTRIES + ([-2, -1] if band else [])
     runs = [rollout(gym.make(mr_env.ENV_ID, **kw, **p), ACTIONS) for p in PLANTS]
     for run, p in zip(runs[1:], PLANTS[1:], strict=True):
-        np.testing.assert_array_equal(run[:, REF_ENTRIES], runs[0][:, REF_ENTRIES], err_msg=str(p))
+        np.testing.assert_array_equal(run[:, entries], runs[0][:, entries], err_msg=str(p))
         assert not np.array_equal(run[:, OBS.FORCE], runs[0][:, OBS.FORCE]), p  # the plants do differ
     # v0 observed the band of the plant stepped: the same comparison fails there
     v0 = [rollout(gym.make(mr_env.env_id(0), **kw, **p), ACTIONS) for p in PLANTS[:3:2]]
@@ -77,10 +79,11 @@ def test_no_entry_reads_the_reference_after_its_sample(vector):
             return np.array(out)
         return rollout(gym.make(mr_env.ENV_ID, reference=reference, **kw, **extra), ACTIONS)
 
-    base = run(_cut(1.0))
-    other = run(_cut(t_cut))
-    np.testing.assert_array_equal(other[: c + 1], base[: c + 1])  # every entry, every step up to t_c
-    assert not np.array_equal(other[c + 1], base[c + 1])  # and the reference does change after it
+    for extra in ({}, {"band_observation": "nominal"}):
+        base = run(_cut(1.0), **extra)
+        other = run(_cut(t_cut), **extra)
+        np.testing.assert_array_equal(other[: c + 1], base[: c + 1])  # every entry, every step up to t_c
+        assert not np.array_equal(other[c + 1], base[c + 1])  # and the reference does change after it
     # with preview the observation reads ahead, as asked
     p = 5
     ahead, ahead_other = run(_cut(1.0), preview=p), run(_cut(t_cut), preview=p)

@@ -95,6 +95,29 @@ def test_mpc_is_near_the_limit_on_the_hammerstein_plant():
     assert oracle <= mpc <= 1.15 * oracle < cascade
 
 
+def test_mpc_projects_the_raw_preview_onto_its_own_models_band():
+    # v1 previews the raw reference (84 % of the paper's sine is out of reach); mpc clips it to the band its own
+    # model predicts, which brings it nearer the limit than tracking the raw preview
+    venv = gym.make_vec(mr_env.ENV_ID, num_envs=1, preview=200, duration=0.5)
+    rmse = {}
+    for project in (False, True):
+        episode = run_policy(venv, MpcPolicy.from_env(venv, project=project))
+        rmse[project] = episode_metrics(episode, 0.1, 1.0)[0]["rmse"]
+    oracle = episode_metrics(run_policy(venv, OraclePolicy(venv)), 0.1, 1.0)[0]["rmse"]
+    assert oracle <= rmse[True] <= 1.15 * oracle
+    assert rmse[True] < 0.98 * rmse[False]
+    # the band from rest under w = a0 + a1 c, c = i / i_s: -500 N at 0 A (G(s)'s gain is 579800/579900)
+    mpc = MpcPolicy.from_env(venv)
+    N = mpc.horizon
+    coef, zero = np.tile([[-500.0, -800.0, 0.0]], (N, 1)), np.zeros(N)
+    high, low = (mpc._project(np.full(N, f), zero, coef, zero) for f in (1e4, -1e4))
+    assert np.all(low <= high) and np.all(high <= 0.0)
+    at_max = -500.0 - 800.0 * mpc.high * mpc.inv_is
+    np.testing.assert_allclose([high[-1], low[-1]], [-500.0, at_max], rtol=0.03)  # near settled by the horizon's end
+    mid = 0.5 * (low + high)
+    np.testing.assert_array_equal(mpc._project(mid, zero, coef, zero), mid)  # inside the band: unchanged
+
+
 def test_mpc_on_the_linear_block_tracks_with_preview():
     venv = gym.make_vec(ENV, num_envs=1, plant="linear", reference="triangle", preview=20, duration=1.0)
     # Table I's mpc-preview: one command per sample over 2 ms, the linear-block ESO bandwidth
