@@ -22,9 +22,9 @@ from mr_env.identification.train import (
     run,
     train_model,
 )
+from mr_env.plants.elman_net import ElmanNet, Normalization
 from mr_env.plants.linear_block import LinearBlockParams
 from mr_env.plants.model_file import load_model, shipped_models
-from mr_env.plants.rnn import ElmanNet, Normalization
 
 SMALL_WINDOWS = WindowConfig(cycles=1.0, window=0.05, washout=0.01, stride=10, max_windows=3, varying_windows=3)
 

@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from mr_env.plants.elman_net import ElmanNet, Normalization
 from mr_env.plants.hammerstein import HammersteinModel
 from mr_env.plants.linear_block import LinearBlock
 from mr_env.plants.model_file import load_model, shipped_models
@@ -16,8 +17,6 @@ from mr_env.plants.rnn import (
     FORWARD_OUTPUT,
     INVERSE_INPUTS,
     INVERSE_OUTPUT,
-    ElmanNet,
-    Normalization,
     RNNModel,
 )
 

@@ -41,6 +41,7 @@ import numpy as np
 
 from mr_env.identification.data import DamperTest
 from mr_env.identification.lm import LMResult, levenberg_marquardt
+from mr_env.plants.elman_net import ElmanNet, Normalization
 from mr_env.plants.linear_block import LinearBlock, LinearBlockParams
 from mr_env.plants.model_file import load_model
 from mr_env.plants.rnn import (
@@ -48,8 +49,6 @@ from mr_env.plants.rnn import (
     FORWARD_OUTPUT,
     INVERSE_INPUTS,
     INVERSE_OUTPUT,
-    ElmanNet,
-    Normalization,
     RNNModel,
 )
 
