@@ -46,7 +46,8 @@ from controllers.cascade import OMEGA_O_TS, check_model
 from controllers.eso import ExtendedStateObserver
 from controllers.registry import register_policy
 from mr_env.env import OBS, preview_scales
-from mr_env.plants.gated import GatedModel, ScalarGatedStep
+from mr_env.plants.gated import GatedModel
+from mr_env.plants.gated_scalar import ScalarGatedStep
 from mr_env.plants.linear_block import discrete_tf, zoh_discretize
 
 #: default block length and re-solve interval (samples) and horizon (s)

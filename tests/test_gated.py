@@ -8,7 +8,9 @@ import pytest
 from mr_env.identification.gated_fit import DEFAULT_SCALES, default_bank, fit_gated, fit_inverse, inverse_errors
 from mr_env.identification.generate import generate_dataset
 from mr_env.plants import HammersteinPlant
-from mr_env.plants.gated import GatedInverse, GatedModel, hysteresis_step
+from mr_env.plants.gated import GatedModel
+from mr_env.plants.gated_inverse import GatedInverse
+from mr_env.plants.hysteresis import hysteresis_step
 from mr_env.plants.linear_block import LinearBlock
 from mr_env.plants.model_file import load_model
 from mr_env.signals.excitation import SineExcitation
@@ -253,7 +255,8 @@ def test_inverse_state_round_trip_and_reset_rows():
 def test_scalar_step_matches_the_numpy_stepper():
     """The single-observation fast path (floats) follows the NumPy stepper to rounding, under switching
     currents and reversing motion, and its static inverse picks the same current."""
-    from mr_env.plants.gated import ScalarGatedStep, _solve_current, solve_current_scalar
+    from mr_env.plants.gated import _solve_current
+    from mr_env.plants.gated_scalar import ScalarGatedStep, solve_current_scalar
 
     model = load_model("forward")
     st, sc = model.stepper(1), ScalarGatedStep(model)

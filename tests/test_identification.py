@@ -126,7 +126,8 @@ def test_identify_cli_both_models(small_tests: list[DamperTest], tmp_path: Path,
 
 def test_identify_cli_gated_models(small_tests: list[DamperTest], tmp_path: Path, capsys) -> None:
     """The default structure: the gated forward model and its matched inverse, then the inverse alone."""
-    from mr_env.plants.gated import GatedInverse, GatedModel
+    from mr_env.plants.gated import GatedModel
+    from mr_env.plants.gated_inverse import GatedInverse
 
     data = write_dataset(small_tests, tmp_path / "data.npz")
     out = tmp_path / "models"

@@ -21,7 +21,7 @@ Recipe (the reasons are in ``mr_env/models/README.md``):
    The controller tests weigh ``controller_weight`` (0.3) each in the least squares: the memory cannot
    follow the rig's current-dependent knee after a switch (see ``mr_env/models/README.md``), and at full
    weight they pull the constant-current fit (0.131 m/s: 28 N max error against 18.5 N).
-4. The inverse's hold force D (:class:`~mr_env.plants.gated.GatedInverse`) is chosen from ``hold_grid``
+4. The inverse's hold force D (:class:`~mr_env.plants.gated_inverse.GatedInverse`) is chosen from ``hold_grid``
    on the training constant-current tests by the RMSE of the current.
 
 Deterministic, NumPy only, and fast: a few minutes for the full data set on one core.
@@ -37,7 +37,8 @@ import numpy as np
 from tqdm import tqdm
 
 from mr_env.identification.data import DamperTest
-from mr_env.plants.gated import N_BASIS, GatedInverse, GatedModel
+from mr_env.plants.gated import N_BASIS, GatedModel
+from mr_env.plants.gated_inverse import GatedInverse
 from mr_env.plants.linear_block import LinearBlock, LinearBlockParams
 
 #: Normalisation constants: the stroke, the paper's top velocity, the current scale, 1 kN.

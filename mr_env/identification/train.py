@@ -440,7 +440,8 @@ def predict(model: RNNModel, test: DamperTest) -> np.ndarray:
 
 def predict_many(model: Any, tests: Sequence[DamperTest]) -> list[np.ndarray]:
     """:func:`predict` for every test; a gated model steps the tests of one length side by side."""
-    from mr_env.plants.gated import GatedInverse, GatedModel
+    from mr_env.plants.gated import GatedModel
+    from mr_env.plants.gated_inverse import GatedInverse
 
     if not isinstance(model, (GatedModel, GatedInverse)):
         return [predict(model, t) for t in tests]

@@ -11,7 +11,8 @@ from mr_env.plants.base import (
     plant_names,
     register_plant,
 )
-from mr_env.plants.gated import GatedInverse, GatedModel
+from mr_env.plants.gated import GatedModel
+from mr_env.plants.gated_inverse import GatedInverse
 from mr_env.plants.hammerstein import HammersteinPlant
 from mr_env.plants.linear_block import A0, A1, K_GAIN, LinearBlock, LinearBlockParams, LinearPlant, zoh_discretize
 from mr_env.plants.model_file import load_model, register_format, shipped_models

@@ -40,91 +40,28 @@ What follows by construction, not by clamping:
   to 0 and so does the force.
 
 Inference is plain NumPy (:class:`GatedStepper`, no allocation per step); identification is
-:mod:`mr_env.identification.gated_fit` (NumPy least squares, seconds).
+:mod:`mr_env.identification.gated_fit` (NumPy least squares, seconds). The hysteresis units' step is
+:mod:`mr_env.plants.hysteresis`, the matched inverse model :mod:`mr_env.plants.gated_inverse`, and one row in
+plain floats (the controllers' single-observation path) :mod:`mr_env.plants.gated_scalar`.
 """
 
 from __future__ import annotations
 
 import json
 import math
-import operator
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from mr_env.plants.hysteresis import HysteresisWork, hysteresis_step
 from mr_env.plants.model_file import SignalSpec, file_header, register_format
 
 FORMAT = "mrdamper-gated"
 FORMAT_VERSION = 1
 #: Number of output basis functions: (1, c, c²).
 N_BASIS = 3
-#: Keeps a unit's state strictly inside (-1, 1) against rounding.
-_Z_LIMIT = 1.0 - 1e-12
-
-
-def hysteresis_step(
-    z: np.ndarray,
-    v: np.ndarray,
-    kappa: np.ndarray,
-    beta: np.ndarray,
-    ts: float,
-    out: np.ndarray | None = None,
-    work: HysteresisWork | None = None,
-) -> np.ndarray:
-    """One sample of the hysteresis units: states ``z`` (n, H) under velocity ``v`` (n, 1) m/s held.
-
-    Exact for a held r = ẋ - β z: with s = κ Ts r, towards saturation (z s ≥ 0) z' = tanh(atanh z + s)
-    = (z + tanh s)/(1 + z tanh s); away from it z' = z + s, or tanh(z + s) once z has crossed 0. Written
-    without branches or masks (``np.where`` is slow on the env's hot path): the tanh argument is
-    z + s - [z s ≥ 0] z. ``work`` holds scratch buffers (no allocation per step) and the constants tiled to
-    (n, H): every operation then runs on contiguous arrays of one shape, one loop over all n H values rather
-    than one per row (the same numbers: elementwise operations). Returns the new states (written into ``out``
-    if given)."""
-    w = work if work is not None else HysteresisWork(z.shape, kappa, beta, ts)
-    s, lin, arg, t, g, tmp, grow, cross = w.s, w.lin, w.arg, w.t, w.g, w.tmp, w.grow, w.cross
-    out = np.empty_like(z) if out is None else out
-    zc = z if z.flags.c_contiguous else w.z
-    if zc is w.z:
-        np.copyto(zc, z)
-    np.copyto(w.v, v)  # ẋ per row, tiled over the units
-    np.multiply(w.v, w.k_ts, out=s)
-    np.multiply(zc, w.kb_ts, out=tmp)
-    s -= tmp  # s = κ Ts (ẋ - β z)
-    np.multiply(zc, s, out=tmp)
-    np.greater_equal(tmp, 0.0, out=grow)
-    np.add(zc, s, out=lin)
-    np.multiply(lin, zc, out=tmp)
-    np.less(tmp, 0.0, out=cross)
-    np.multiply(grow, zc, out=tmp)
-    np.subtract(lin, tmp, out=arg)  # s where growing, z + s where shrinking
-    np.tanh(arg, out=t)
-    np.multiply(zc, t, out=tmp)
-    tmp += 1.0
-    np.add(zc, t, out=g)
-    g /= tmp  # the growing branch
-    np.subtract(t, lin, out=tmp)
-    tmp *= cross
-    tmp += lin  # the shrinking branch: z + s, or tanh(z + s) past 0
-    np.subtract(g, tmp, out=g)
-    g *= grow
-    np.add(tmp, g, out=g)
-    np.clip(g, -_Z_LIMIT, _Z_LIMIT, out=g)
-    np.copyto(out, g)
-    return out
-
-
-class HysteresisWork:
-    """Scratch buffers and constants of :func:`hysteresis_step` for states of one shape (n, H): the constants
-    κ Ts and κ β Ts tiled to the shape, so that no operation broadcasts."""
-
-    def __init__(self, shape: tuple[int, ...], kappa: np.ndarray, beta: np.ndarray, ts: float) -> None:
-        k_ts = np.asarray(kappa, float) * ts
-        self.k_ts = np.ascontiguousarray(np.broadcast_to(k_ts, shape))
-        self.kb_ts = np.ascontiguousarray(np.broadcast_to(k_ts * np.asarray(beta, float), shape))
-        self.s, self.lin, self.arg, self.t, self.g, self.tmp, self.z, self.v = (np.empty(shape) for _ in range(8))
-        self.grow, self.cross = np.empty(shape, dtype=bool), np.empty(shape, dtype=bool)
 
 
 class _Sequences:
@@ -523,72 +460,6 @@ def output_weights(model: GatedModel) -> tuple[np.ndarray, np.ndarray, np.ndarra
     return Q, Pn[:, 2 * H] / s["x"], Pn[:, 2 * H + 1] / s["v"]
 
 
-class ScalarGatedStep:
-    """One row of a :class:`GatedModel` stepped in plain Python floats (``math``, no NumPy).
-
-    The single-observation fast path of the controllers: a NumPy call on a tiny array costs about a
-    microsecond, and :class:`GatedStepper` makes some 30 of them per step. Same arithmetic as
-    :class:`GatedStepper` up to rounding (the sums run in another order: about 1e-15 relative).
-    """
-
-    def __init__(self, model: GatedModel) -> None:
-        Q, Px, Pv = output_weights(model)
-        self.n_hidden = model.n_hidden
-        self._k_ts = (model.kappa * model.ts).tolist()
-        self._kb_ts = (model.kappa * model.ts * model.beta).tolist()
-        self._Q = [row.tolist() for row in Q]
-        self._Px, self._Pv = Px.tolist(), Pv.tolist()
-        self._rho = model.rho
-        self.inv_is = 1.0 / model.scales["current"]
-
-    def step(self, z: list[float], u: float, i: float, x: float, v: float) -> tuple[list[float], float, list[float]]:
-        """From memory ``z`` (H floats) and effective current ``u`` (A), one sample on current ``i`` (A) and the
-        motion ``x`` (m), ``v`` (m/s) at its end: returns the new memory, the new u and the coefficients
-        ``[a0, a1, a2]`` (N) of w = a0 + a1 c + a2 c², c = u / i_s."""
-        u = (u - i) * self._rho + i
-        new = []
-        tanh = math.tanh
-        for zj, k, kb in zip(z, self._k_ts, self._kb_ts, strict=True):
-            s = k * v - kb * zj
-            if zj * s >= 0.0:  # towards saturation: tanh(atanh z + s)
-                t = tanh(s)
-                n = (zj + t) / (1.0 + zj * t)
-            else:
-                n = zj + s
-                if n * zj < 0.0:  # crossed 0: on the growing branch again
-                    n = tanh(n)
-            new.append(_Z_LIMIT if n > _Z_LIMIT else (-_Z_LIMIT if n < -_Z_LIMIT else n))
-        zz = new + z
-        (q0, q1, q2), (px0, px1, px2), (pv0, pv1, pv2) = self._Q, self._Px, self._Pv
-        mul = operator.mul
-        coef = [
-            sum(map(mul, q0, zz)) + x * px0 + v * pv0,
-            sum(map(mul, q1, zz)) + x * px1 + v * pv1,
-            sum(map(mul, q2, zz)) + x * px2 + v * pv2,
-        ]
-        return new, u, coef
-
-
-def solve_current_scalar(a0: float, a1: float, a2: float, w: float, inv_is: float, current_max: float) -> float:
-    """:func:`_solve_current` for one row in floats: the u in [0, current_max] (A) minimising |w(u) - w|."""
-    cmax = current_max * inv_is
-    cands = [0.0, cmax]
-    if abs(a2) < 1e-12 * (abs(a1) + 1e-300):
-        if a1 != 0.0:
-            cands.append((w - a0) / a1)
-    else:
-        d = a1 * a1 - 4.0 * a2 * (a0 - w)
-        sq = math.sqrt(d) if d > 0.0 else 0.0
-        cands += [(-a1 + sq) / (2.0 * a2), (-a1 - sq) / (2.0 * a2)]
-    best, err = 0.0, math.inf
-    for c in cands:
-        c = 0.0 if c < 0.0 else (cmax if c > cmax else c)
-        e = abs(a0 + c * (a1 + c * a2) - w)
-        if e < err:
-            best, err = c, e
-    return best / inv_is
-
-
 def _solve_current(coef: np.ndarray, w: np.ndarray, inv_is: float, current_max: float) -> np.ndarray:
     """Per row, the u in [0, current_max] minimising |a0 + a1 c + a2 c² - w| (c = u inv_is)."""
     a0, a1, a2 = coef[0], coef[1], coef[2]
@@ -613,170 +484,4 @@ def _solve_current(coef: np.ndarray, w: np.ndarray, inv_is: float, current_max: 
     return best / inv_is
 
 
-INVERSE_FORMAT = "mrdamper-gated-inverse"
-
-
-class GatedInverse(_Sequences):
-    """The inverse model matched to a :class:`GatedModel`: (force N, x m, ẋ m/s) -> coil current (A).
-
-    For a constant effective current c = u / i_s the forward model's force is F = G*a0 + c G*a1 + c² G*a2
-    (G(s) is linear and the memory does not depend on the current). The inverse runs the forward model's
-    memory on the motion, filters the three coefficient sequences through G(s), and solves that quadratic
-    for the u in [0, I_max] whose force is closest to the measured (or desired) one. Where the damper's
-    band F(I_max) - F(0) is narrow, at velocity reversal and at rest, the force says little about the
-    current; there the estimate moves towards the new solution only by κ = Δ² / (Δ² + D²) per sample
-    (Δ the band width in N, D :attr:`hold_force`, identified on the training data), and holds otherwise.
-    The output is the current, clipped to [0, ``current_max``].
-
-    Args:
-        forward: the matched forward model.
-        hold_force: D (N).
-        current_max: the upper clip (A); default the forward model's identified range.
-        metadata: free information (identification record, validation).
-    """
-
-    kind = "inverse"
-
-    def __init__(
-        self,
-        forward: GatedModel,
-        hold_force: float,
-        current_max: float | None = None,
-        metadata: Mapping[str, Any] | None = None,
-    ) -> None:
-        if not isinstance(forward, GatedModel):
-            raise ValueError(f"GatedInverse needs a GatedModel, got {forward!r}")
-        if not (math.isfinite(hold_force) and hold_force > 0):
-            raise ValueError(f"hold_force must be a positive number of newtons, got {hold_force!r}")
-        self.forward = forward
-        self.hold_force = float(hold_force)
-        self.current_max = float(forward.current_range[1] if current_max is None else current_max)
-        if not 0 < self.current_max:
-            raise ValueError(f"current_max must be positive (A), got {current_max!r}")
-        self.ts = forward.ts
-        self.current_range = (0.0, self.current_max)
-        self.linear_block = None
-        self.metadata: dict[str, Any] = dict(metadata or {})
-        self.source: str | None = None
-        self.inputs = (SignalSpec("force", "N"), SignalSpec("displacement", "m"), SignalSpec("velocity", "m/s"))
-        self.output = SignalSpec("current", "A")
-
-    @property
-    def hidden(self) -> tuple[int, ...]:
-        return self.forward.hidden
-
-    @property
-    def state_dim(self) -> int:
-        """Per copy: the memory z (H), the G(s) states of the three coefficients (6), the estimate u (1)."""
-        return self.forward.n_hidden + 2 * N_BASIS + 1
-
-    @property
-    def n_params(self) -> int:
-        return self.forward.n_params + 1
-
-    def with_current_max(self, current_max: float) -> GatedInverse:
-        """The same inverse clipping at ``current_max`` (A) (e.g. an env's I_max)."""
-        return GatedInverse(self.forward, self.hold_force, current_max, self.metadata)
-
-    def stepper(self, n: int) -> GatedInverseStepper:
-        return GatedInverseStepper(self, n)
-
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "format": INVERSE_FORMAT,
-            "format_version": FORMAT_VERSION,
-            "kind": self.kind,
-            "ts": self.ts,
-            "hold_force": self.hold_force,
-            "current_max": self.current_max,
-            "forward": self.forward.to_dict(),
-            "metadata": self.metadata,
-        }
-
-    @classmethod
-    def from_dict(cls, d: Mapping[str, Any], source: str = "<dict>") -> GatedInverse:
-        where = f"{source}: "
-        for key in ("hold_force", "forward"):
-            if key not in d:
-                raise ValueError(f"{where}gated inverse model file lacks the field {key!r}")
-        if d.get("format_version") != FORMAT_VERSION:
-            raise ValueError(
-                f"{where}format_version {d.get('format_version')!r} is not supported (expected {FORMAT_VERSION})"
-            )
-        if not isinstance(d["forward"], Mapping):
-            raise ValueError(f"{where}field 'forward' must be a forward model object")
-        forward = GatedModel.from_dict(d["forward"], source=f"{source} (forward)")
-        try:
-            model = cls(forward, float(d["hold_force"]), d.get("current_max"), d.get("metadata"))
-        except (TypeError, ValueError) as exc:
-            raise ValueError(f"{where}{exc}") from None
-        model.source = source
-        return model
-
-    def __repr__(self) -> str:
-        return f"GatedInverse(hold_force={self.hold_force:g} N, 0-{self.current_max:g} A, {self.forward!r})"
-
-
-class GatedInverseStepper(_Stepping):
-    """Batched stepping of a :class:`GatedInverse`: fill :attr:`inputs` (n, 3) with (F_k, x_k, ẋ_k), then
-    :meth:`step` gives the current (n,) in A. State per copy: [z (H), G(s) states of a0, a1, a2 (6), u]."""
-
-    def __init__(self, model: GatedInverse, n: int) -> None:
-        from mr_env.plants.linear_block import LinearBlock, LinearBlockParams
-
-        self.model = model
-        self.n = int(n)
-        fwd = model.forward
-        self._fwd = GatedStepper(fwd, self.n)
-        lb = LinearBlockParams(**fwd.linear_block) if fwd.linear_block else LinearBlockParams()
-        self._g = LinearBlock(fwd.ts, lb, N_BASIS * self.n)
-        self._u = np.zeros(self.n)
-        self._cmax = model.current_max / fwd.scales["current"]
-        self._is = fwd.scales["current"]
-        self._d2 = model.hold_force**2
-        self.inputs = np.zeros((self.n, 3))
-        self.state_dim = model.state_dim
-        self._H = fwd.n_hidden
-
-    def _g_rows(self, rows) -> np.ndarray:
-        idx = np.arange(self.n)[rows]
-        return np.concatenate([j * self.n + idx for j in range(N_BASIS)])
-
-    def reset(self, rows: np.ndarray | slice = slice(None)) -> None:
-        self._fwd.reset(rows)
-        self._g.z[self._g_rows(rows)] = 0.0
-        self._u[rows] = 0.0
-
-    def step(self) -> np.ndarray:
-        fw = self._fwd.inputs
-        fw[:, 1:] = self.inputs[:, 1:]
-        self._fwd.step()
-        a = self._fwd.basis_coefficients
-        fa = self._g.step(a.T.reshape(-1)).reshape(N_BASIS, self.n)  # G * a_j: force-level coefficients
-        cm = self._cmax
-        band = cm * (fa[1] + cm * fa[2])  # F(I_max) - F(0) for the present motion (N)
-        u_new = _solve_current(fa, self.inputs[:, 0], 1.0 / self._is, self.model.current_max)
-        kappa = band * band / (band * band + self._d2)
-        self._u += kappa * (u_new - self._u)
-        return self._u
-
-    def get_state(self, out: np.ndarray, rows: slice | None = None) -> None:
-        rows = slice(0, self.n) if rows is None else rows
-        H = self._H
-        out[:, :H] = self._fwd._z[rows]
-        gz = self._g.z[self._g_rows(rows)].reshape(N_BASIS, -1, 2)
-        out[:, H : H + 2 * N_BASIS] = gz.transpose(1, 0, 2).reshape(gz.shape[1], -1)
-        out[:, H + 2 * N_BASIS] = self._u[rows]
-
-    def set_state(self, state: np.ndarray, rows: slice | None = None) -> None:
-        rows = slice(0, self.n) if rows is None else rows
-        H = self._H
-        self._fwd._z[rows] = state[:, :H]
-        m = state.shape[0]
-        gz = state[:, H : H + 2 * N_BASIS].reshape(m, N_BASIS, 2).transpose(1, 0, 2).reshape(-1, 2)
-        self._g.z[self._g_rows(rows)] = gz
-        self._u[rows] = state[:, H + 2 * N_BASIS]
-
-
 register_format(FORMAT, lambda d, path: GatedModel.from_dict(d, source=f"model file {path}"))
-register_format(INVERSE_FORMAT, lambda d, path: GatedInverse.from_dict(d, source=f"model file {path}"))

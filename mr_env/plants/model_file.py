@@ -5,10 +5,10 @@ A model file is one JSON object that starts with the same header for every model
 ``"inverse"``), ``ts`` (the sample time in s the model was identified at), ``inputs`` and ``output`` (name and SI
 unit of each signal, :class:`SignalSpec`); the family's own fields follow. Each family registers its format
 name with a loader (:func:`register_format`) in its own module: :mod:`mr_env.plants.rnn` (``mrdamper-rnn``,
-the paper's Elman networks) and :mod:`mr_env.plants.gated` (``mrdamper-gated`` and
-``mrdamper-gated-inverse``). :func:`load_model` reads a file or a shipped model by name
-(:data:`MODELS_DIR`), dispatches on ``format`` and checks the sample time, so a third family adds a module
-with its loader and its import in :mod:`mr_env.plants` and touches neither of the others.
+the paper's Elman networks), :mod:`mr_env.plants.gated` (``mrdamper-gated``) and
+:mod:`mr_env.plants.gated_inverse` (``mrdamper-gated-inverse``). :func:`load_model` reads a file or a shipped
+model by name (:data:`MODELS_DIR`), dispatches on ``format`` and checks the sample time, so a third family adds
+a module with its loader and its import in :mod:`mr_env.plants` and touches neither of the others.
 """
 
 from __future__ import annotations
@@ -87,7 +87,7 @@ def load_model(path_or_name: str | Path, ts: float | None = None) -> Any:
 
     Returns the model its ``format`` names: an :class:`~mr_env.plants.rnn.RNNModel` (``mrdamper-rnn``: the
     paper's Elman networks), a :class:`~mr_env.plants.gated.GatedModel` (``mrdamper-gated``: the default
-    forward model) or a :class:`~mr_env.plants.gated.GatedInverse` (``mrdamper-gated-inverse``). All have
+    forward model) or a :class:`~mr_env.plants.gated_inverse.GatedInverse` (``mrdamper-gated-inverse``). All have
     ``kind``, ``ts``, ``current_range``, ``state_dim`` and ``stepper(n)`` (batched NumPy stepping).
 
     Args:
