@@ -30,7 +30,8 @@ sys.path.insert(0, str(ROOT))
 
 from mr_env.identification.data import UTFSM_DIR, DamperTest, read_utfsm  # noqa: E402
 from mr_env.metrics import rmse  # noqa: E402
-from mr_env.plants.rig import BoucWenParams, simulate  # noqa: E402
+from mr_env.plants.rig import BoucWenParams  # noqa: E402
+from mr_env.plants.rig_simulation import simulate  # noqa: E402
 from mr_env.results import write_json  # noqa: E402
 
 #: The measured tests: the 30 shipped with the package (mr_env/data/utfsm-sine-tests)

@@ -5,14 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from mr_env.plants.rig import (
-    MAX_RK4_STEP,
-    BoucWenParams,
-    BoucWenRig,
-    effective_current,
-    simulate,
-    simulate_sine,
-)
+from mr_env.plants.rig import MAX_RK4_STEP, BoucWenParams, BoucWenRig
+from mr_env.plants.rig_simulation import effective_current, simulate, simulate_sine
 from mr_env.signals.excitation import (
     PAPER_AMPLITUDE,
     PAPER_FREQUENCIES,

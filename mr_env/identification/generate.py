@@ -32,7 +32,8 @@ from pathlib import Path
 import numpy as np
 
 from mr_env.identification.data import DamperTest, write_dataset
-from mr_env.plants.rig import BoucWenParams, simulate
+from mr_env.plants.rig import BoucWenParams
+from mr_env.plants.rig_simulation import simulate
 from mr_env.signals.excitation import (
     PAPER_AMPLITUDE,
     PAPER_MAX_VELOCITIES,
