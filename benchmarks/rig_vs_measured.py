@@ -28,7 +28,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from mr_env.identification.data import UTFSM_DIR, DamperTest, read_utfsm  # noqa: E402
+from mr_env.identification.data import DamperTest  # noqa: E402
+from mr_env.identification.utfsm import UTFSM_DIR, read_utfsm  # noqa: E402
 from mr_env.metrics import rmse  # noqa: E402
 from mr_env.plants.rig import BoucWenParams  # noqa: E402
 from mr_env.plants.rig_simulation import simulate  # noqa: E402

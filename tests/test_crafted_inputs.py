@@ -28,7 +28,8 @@ import pytest
 import mr_env  # noqa: F401  (registers the env)
 from agents.policy import ACTOR_FILE, MODEL_FILE, STATS_FILE, TRAINED, AgentPolicy, PickleTrustWarning, read_stats
 from agents.train import HYPERPARAMS, load_hyperparams, parse_setting
-from mr_env.identification.data import NPZ_FORMAT, UNITS_SI_STRING, DataFormatError, read_dataset
+from mr_env.identification.data import DataFormatError
+from mr_env.identification.dataset_format import NPZ_FORMAT, UNITS_SI_STRING, read_dataset
 from mr_env.plants.model_file import load_model
 from mr_env.safety import MAX_NPZ_BYTES_ENV, mask_credentials, read_npz
 from mrdamper.cli import main
@@ -348,7 +349,8 @@ def test_an_npz_whose_header_declares_an_absurd_size_is_refused_without_allocati
 
 
 def test_an_npz_over_the_size_limit_is_refused_until_the_limit_is_raised(tmp_path, monkeypatch):
-    from mr_env.identification.data import DamperTest, write_dataset
+    from mr_env.identification.data import DamperTest
+    from mr_env.identification.dataset_format import write_dataset
 
     n = 1000
     t = np.arange(n) * 1e-4

@@ -7,16 +7,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mr_env.identification.data import (
-    UTFSM_DIR,
-    DamperTest,
-    DataFormatError,
-    read_dataset,
-    read_utfsm,
-    resample,
-    split_train_validation,
-    write_dataset,
-)
+from mr_env.identification.data import DamperTest, DataFormatError, resample, split_train_validation
+from mr_env.identification.dataset_format import read_dataset, write_dataset
+from mr_env.identification.utfsm import UTFSM_DIR, read_utfsm
 
 UTFSM = UTFSM_DIR
 HEADER = "# units: t=s current=A x=m v=m/s force=N\ntest_id,t,current,x,v,force\n"

@@ -9,7 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mr_env.identification.data import DamperTest, split_train_validation, write_dataset
+from mr_env.identification.data import DamperTest, split_train_validation
+from mr_env.identification.dataset_format import write_dataset
 from mr_env.identification.generate import paper_protocol, varying_current_tests
 from mr_env.identification.train import (
     Problem,

@@ -289,7 +289,7 @@ def test_rig_against_measured_short_tests(load_benchmark):
     bench = load_benchmark("rig_vs_measured")
     if not bench.DEFAULT_DATA.is_dir():
         pytest.skip("measured data folder not present")
-    from mr_env.identification.data import read_utfsm
+    from mr_env.identification.utfsm import read_utfsm
 
     tests = [t for t in read_utfsm(bench.DEFAULT_DATA) if t.name.startswith("2mm5Hz")]  # the 5 shortest
     res = bench.compare(tests, bench.rig_forces(tests))

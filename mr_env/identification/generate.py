@@ -31,7 +31,8 @@ from pathlib import Path
 
 import numpy as np
 
-from mr_env.identification.data import DamperTest, write_dataset
+from mr_env.identification.data import DamperTest
+from mr_env.identification.dataset_format import write_dataset
 from mr_env.plants.rig import BoucWenParams
 from mr_env.plants.rig_simulation import simulate
 from mr_env.signals.excitation import (
@@ -549,7 +550,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "-o", "--output", type=Path, default=Path("rig_dataset.npz"),
-        help="output file; .npz (compact, exact) or .csv (text; see mr_env.identification.data) (default: %(default)s)",
+        help="output file; .npz (compact, exact) or .csv (text; see mr_env.identification.dataset_format) "
+        "(default: %(default)s)",
     )  # fmt: skip
     parser.add_argument("--ts", type=float, default=1e-4, help="sample time in s (default: %(default)g)")
     parser.add_argument(

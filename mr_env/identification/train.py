@@ -538,17 +538,18 @@ def validation_report(model: RNNModel, train: Sequence[DamperTest], val: Sequenc
 # --------------------------------------------------------------------------------------------------------
 # data loading and the CLI
 def load_tests(path: str | Path, ts: float | None = None) -> tuple[list[DamperTest], str]:
-    """Tests from a data set file (``data.read_dataset``), a folder of UTFSM tests (``data.read_utfsm``) or
+    """Tests from a data set file (``dataset_format.read_dataset``), a folder of UTFSM tests (``utfsm.read_utfsm``) or
     ``"utfsm"`` (the 30 measured tests shipped with the package, where no such file exists), optionally
     resampled to ``ts`` (s); returns them and a one-line description."""
-    from mr_env.identification import data
+    from mr_env.identification import data, utfsm
+    from mr_env.identification.dataset_format import read_dataset
 
-    path = data.UTFSM_DIR if str(path) == "utfsm" and not Path(path).exists() else Path(path)
+    path = utfsm.UTFSM_DIR if str(path) == "utfsm" and not Path(path).exists() else Path(path)
     if path.is_dir():
-        where = "mr_env/data/utfsm-sine-tests (shipped)" if path.resolve() == data.UTFSM_DIR else path
-        tests, what = list(data.read_utfsm(path)), f"UTFSM measured tests in {where}"
+        where = "mr_env/data/utfsm-sine-tests (shipped)" if path.resolve() == utfsm.UTFSM_DIR else path
+        tests, what = list(utfsm.read_utfsm(path)), f"UTFSM measured tests in {where}"
     else:
-        tests, what = list(data.read_dataset(path)), f"data set {path}"
+        tests, what = list(read_dataset(path)), f"data set {path}"
     if not tests:
         raise ValueError(f"{path}: no tests")
     if ts is not None:
