@@ -21,8 +21,8 @@ import sys
 import time
 
 from mr_env.identification import data
+from mr_env.identification.loading import load_tests
 from mr_env.identification.report import identification_metrics, markdown_table
-from mr_env.identification.train import load_tests
 from mr_env.plants.model_file import load_model
 from mr_env.results import write_json
 

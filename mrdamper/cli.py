@@ -21,7 +21,10 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "sweep": ("agents.sweep", "Optuna hyperparameter sweep of an RL agent (journal file or RDB storage)"),
     "table1": ("controllers.table1", "reproduce the paper's Table I on the linear block (ESO-SMC, PID)"),
     "generate-data": ("mr_env.identification.generate", "write the identification data set from the virtual rig"),
-    "identify": ("mr_env.identification.train", "identify forward/inverse models (gated or Elman) from a data set"),
+    "identify": (
+        "mr_env.identification.identify_cli",
+        "identify forward/inverse models (gated or Elman) from a data set",
+    ),
     "report": ("mr_env.identification.report", "figures and metrics of an identified model (Figs. 2-5, 8, 10)"),
     "tables": ("mrdamper.tables", "regenerate (or --check) the tables of README and docs from their results JSON"),
 }

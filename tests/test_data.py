@@ -453,7 +453,7 @@ def test_read_utfsm_reads_gzip_like_plain_text(tmp_path):
 
 
 def test_identification_loads_the_shipped_tests_by_name(tmp_path, monkeypatch):
-    from mr_env.identification.train import load_tests
+    from mr_env.identification.loading import load_tests
 
     monkeypatch.chdir(tmp_path)  # no file named utfsm here
     tests, what = load_tests("utfsm", ts=0.001)

@@ -12,17 +12,10 @@ import pytest
 from mr_env.identification.data import DamperTest, split_train_validation
 from mr_env.identification.dataset_format import write_dataset
 from mr_env.identification.generate import paper_protocol, varying_current_tests
-from mr_env.identification.train import (
-    Problem,
-    TrainConfig,
-    WindowConfig,
-    add_arguments,
-    evaluate,
-    make_windows,
-    predict,
-    run,
-    train_model,
-)
+from mr_env.identification.identify_cli import add_arguments, run
+from mr_env.identification.train import Problem, TrainConfig, train_model
+from mr_env.identification.validation import evaluate, predict
+from mr_env.identification.windows import WindowConfig, make_windows
 from mr_env.plants.elman_net import ElmanNet, Normalization
 from mr_env.plants.linear_block import LinearBlockParams
 from mr_env.plants.model_file import load_model, shipped_models
@@ -154,7 +147,7 @@ def test_identify_cli_rejects_bad_input(tmp_path: Path) -> None:
     with pytest.raises(SystemExit):
         _parse(["x.npz", "-o", "m.json", "--hidden", "ten"])
     with pytest.raises(ValueError, match="no test matches"):
-        from mr_env.identification.train import select_tests
+        from mr_env.identification.loading import select_tests
 
         select_tests([DamperTest("a", [0, 1], [0, 0], [0, 0], [0, 0], [0, 0])], ["zzz*"])
 

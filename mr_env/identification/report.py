@@ -25,17 +25,9 @@ from typing import Any
 import numpy as np
 
 from mr_env.identification.data import DamperTest
-from mr_env.identification.train import (
-    DEFAULT_SETTLE,
-    evaluate,
-    evaluation_mask,
-    is_constant_current,
-    load_tests,
-    model_io,
-    predict,
-    summarize,
-    test_max_velocity,
-)
+from mr_env.identification.loading import load_tests
+from mr_env.identification.properties import is_constant_current, model_io, test_max_velocity
+from mr_env.identification.validation import DEFAULT_SETTLE, evaluate, evaluation_mask, predict, summarize
 from mr_env.plants.model_file import load_model
 from mr_env.plants.rnn import RNNModel
 
