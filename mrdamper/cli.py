@@ -20,7 +20,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "train": ("agents.train_cli", "train an RL agent (SAC, TD3, PPO, TQC; residual on the cascade or PID)"),
     "sweep": ("agents.sweep", "Optuna hyperparameter sweep of an RL agent (journal file or RDB storage)"),
     "table1": ("controllers.table1", "reproduce the paper's Table I on the linear block (ESO-SMC, PID)"),
-    "generate-data": ("mr_env.identification.generate", "write the identification data set from the virtual rig"),
+    "generate-data": ("mr_env.identification.generate_cli", "write the identification data set from the virtual rig"),
     "identify": (
         "mr_env.identification.identify_cli",
         "identify forward/inverse models (gated or Elman) from a data set",

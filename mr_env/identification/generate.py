@@ -1,4 +1,5 @@
-"""``mrdamper generate-data``: the identification data set, recorded from the virtual rig (RIG.md).
+"""The identification data set, recorded from the virtual rig (RIG.md); the command line, ``mrdamper generate-data``,
+is :mod:`mr_env.identification.generate_cli` and the current profiles :mod:`mr_env.identification.current_profiles`.
 
 Two families of tests, all under x = X sin(2π f t), X = 20.85 mm, f = 0.4, 1, 2, 4 Hz (maximum piston
 velocities 0.052, 0.131, 0.262, 0.524 m/s):
@@ -21,18 +22,21 @@ Reproducible: each test's random current profile and noise come from generators 
 
 from __future__ import annotations
 
-import argparse
 import math
-import time
 import zlib
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
-from pathlib import Path
 
 import numpy as np
 
+from mr_env.identification.current_profiles import (
+    PROFILES,
+    chirp_profile,
+    levels_profile,
+    prbs_profile,
+    switching_profile,
+)
 from mr_env.identification.data import DamperTest
-from mr_env.identification.dataset_format import write_dataset
 from mr_env.plants.rig import BoucWenParams
 from mr_env.plants.rig_simulation import simulate
 from mr_env.signals.excitation import (
@@ -47,108 +51,10 @@ from mr_env.signals.excitation import (
 #: The paper's currents: 0 to 1 A in 0.1 A steps.
 PAPER_CURRENTS = tuple(round(0.1 * k, 1) for k in range(11))
 VARYING_KINDS = ("steps", "random", "bandlimited")
-#: The staircase of the ``steps`` profile (A), repeated: large and small steps, up and down.
-STEP_LEVELS = (0.0, 1.0, 0.0, 0.5, 1.0, 0.2, 0.8, 0.4, 0.0, 0.6, 0.1, 0.9, 0.3, 0.7)
 DEFAULT_NOISE_STD = 2.0
 DEFAULT_CYCLES = 3
 DEFAULT_VARYING_DURATION = 5.0
 SOURCE = "virtual rig: modified Bouc-Wen, RIG.md parameters (mr_env.plants.rig)"
-
-
-# --------------------------------------------------------------------------------------------------------
-# Current profiles: functions of (time array in s, generator) -> current in A, held per sample.
-
-
-def step_profile(t: np.ndarray, rng: np.random.Generator | None = None, hold: float = 0.3) -> np.ndarray:
-    """The fixed staircase :data:`STEP_LEVELS`, each level held ``hold`` s (0.3 s is no multiple of any
-    test period, so the steps fall at varied phases of the motion)."""
-    k = np.floor(np.asarray(t) / hold + 1e-9).astype(int) % len(STEP_LEVELS)
-    return np.asarray(STEP_LEVELS)[k]
-
-
-def random_profile(
-    t: np.ndarray,
-    rng: np.random.Generator,
-    hold: tuple[float, float] = (0.02, 0.4),
-    levels: tuple[float, float] = (0.0, 1.0),
-) -> np.ndarray:
-    """Random piecewise-constant current: levels uniform in ``levels`` (A), holds uniform in ``hold`` (s)."""
-    t = np.asarray(t, dtype=float)
-    span = t[-1] - t[0]
-    holds = rng.uniform(*hold, size=int(span / hold[0]) + 2)
-    edges = t[0] + np.concatenate([[0.0], np.cumsum(holds)])
-    values = rng.uniform(*levels, size=holds.size)
-    return values[np.searchsorted(edges, t, side="right") - 1]
-
-
-def bandlimited_profile(
-    t: np.ndarray, rng: np.random.Generator, bandwidth: float = 5.0, mean: float = 0.5, std: float = 0.25
-) -> np.ndarray:
-    """Gaussian noise low-passed at ``bandwidth`` Hz (4th-order Butterworth, zero phase), scaled to ``mean``
-    ± ``std`` A and clipped to 0-1 A."""
-    from scipy.signal import butter, sosfiltfilt
-
-    t = np.asarray(t, dtype=float)
-    ts = float(t[1] - t[0])
-    if not 0 < bandwidth < 0.5 / ts:
-        raise ValueError(f"bandwidth {bandwidth} Hz must lie below the Nyquist frequency {0.5 / ts} Hz")
-    sos = butter(4, bandwidth, fs=1.0 / ts, output="sos")
-    w = sosfiltfilt(sos, rng.standard_normal(t.size + 2000))[1000:-1000]  # trim the filter's edges
-    return np.clip(mean + std * (w - w.mean()) / w.std(), 0.0, 1.0)
-
-
-PROFILES: dict[str, Callable[..., np.ndarray]] = {
-    "steps": step_profile,
-    "random": random_profile,
-    "bandlimited": bandlimited_profile,
-}
-
-
-def switching_profile(
-    t: np.ndarray, rng: np.random.Generator, hold: int = 1, levels: Sequence[float] = (0.0, 1.0)
-) -> np.ndarray:
-    """Random bang-bang current: every ``hold`` samples a fresh uniform choice among ``levels`` (A).
-
-    What a sliding-mode controller or an RL agent commands at the band's edges; ``hold`` = 1 switches at
-    every sample (the fastest a 10 kHz controller can), 1000 every 0.1 s."""
-    n = np.asarray(t).size
-    picks = rng.integers(0, len(levels), size=-(-n // int(hold)))
-    return np.repeat(np.asarray(levels, dtype=float)[picks], int(hold))[:n]
-
-
-def levels_profile(
-    t: np.ndarray, rng: np.random.Generator, hold: tuple[float, float] = (1e-4, 0.1), top: float = 2.0
-) -> np.ndarray:
-    """Random piecewise-constant current uniform in [0, ``top``] A, hold times log-uniform in ``hold`` (s):
-    every switching rate from every sample to every 0.1 s in one test."""
-    t = np.asarray(t, dtype=float)
-    span = t[-1] - t[0]
-    holds = np.exp(rng.uniform(*np.log(hold), size=int(span / hold[0]) + 2))
-    edges = t[0] + np.concatenate([[0.0], np.cumsum(holds)])
-    values = rng.uniform(0.0, top, size=holds.size)
-    return values[np.searchsorted(edges, t, side="right") - 1]
-
-
-def prbs_profile(t: np.ndarray, rng: np.random.Generator, mean_hold: float = 0.01, top: float = 2.0) -> np.ndarray:
-    """Pseudo-random binary current 0 / ``top`` A: the level flips after geometric hold times (mean
-    ``mean_hold`` s, at least one sample)."""
-    t = np.asarray(t, dtype=float)
-    ts = float(t[1] - t[0])
-    holds = rng.geometric(min(1.0, ts / mean_hold), size=t.size)
-    flips = np.zeros(t.size, dtype=int)
-    edges = np.cumsum(holds)
-    flips[edges[edges < t.size]] = 1
-    return top * (np.cumsum(flips) % 2)
-
-
-def chirp_profile(t: np.ndarray, rng: np.random.Generator, f0: float = 1.0, f1: float = 200.0, top: float = 2.0):
-    """Current sweeping 0-``top`` A at a frequency rising log-linearly from ``f0`` to ``f1`` Hz over the
-    test, with a random start phase."""
-    t = np.asarray(t, dtype=float)
-    span = max(float(t[-1] - t[0]), 1e-12)
-    k = math.log(f1 / f0) / span
-    phase = 2 * math.pi * f0 * (np.exp(k * (t - t[0])) - 1.0) / k + rng.uniform(0, 2 * math.pi)
-    return 0.5 * top * (1.0 - np.cos(phase))
 
 
 class _BurstExcitation(Excitation):
@@ -528,131 +434,3 @@ def controller_tests(
     :data:`CONTROLLER_MOTIONS`, ``duration`` s each after 0.3 s discarded, named
     ``ctl_<kind>_<motion>_top<A>``; bang-bang kinds run at a top current of 1 A and of ``top_current``."""
     return _run(_controller_specs(duration, top_current, motions, kinds, seed), ts, noise_std, seed, params, progress)
-
-
-# --------------------------------------------------------------------------------------------------------
-# CLI
-
-
-def _floats(text: str) -> list[float]:
-    try:
-        return [float(v) for v in text.split(",") if v.strip()]
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from None
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """Options of ``mrdamper generate-data``."""
-    parser.description = (
-        "Record the identification data set from the virtual rig (RIG.md): the paper's 44 constant-current "
-        "sine tests (X = 20.85 mm; 0.052/0.131/0.262/0.524 m/s; 0-1 A in 0.1 A steps) plus time-varying-current "
-        "tests (steps, random piecewise-constant, band-limited) at the same velocities, with load-cell noise."
-    )
-    parser.add_argument(
-        "-o", "--output", type=Path, default=Path("rig_dataset.npz"),
-        help="output file; .npz (compact, exact) or .csv (text; see mr_env.identification.dataset_format) "
-        "(default: %(default)s)",
-    )  # fmt: skip
-    parser.add_argument("--ts", type=float, default=1e-4, help="sample time in s (default: %(default)g)")
-    parser.add_argument(
-        "--cycles",
-        type=float,
-        default=DEFAULT_CYCLES,
-        help="recorded cycles per constant-current test (default: %(default)g)",
-    )
-    parser.add_argument(
-        "--settle-cycles", type=float, default=1.0,
-        help="cycles run and discarded before recording, the start-up transient (default: %(default)g)",
-    )  # fmt: skip
-    parser.add_argument(
-        "--noise",
-        type=float,
-        default=DEFAULT_NOISE_STD,
-        help="load-cell noise standard deviation in N (default: %(default)g)",
-    )
-    parser.add_argument(
-        "--seed", type=int, default=0, help="seed of the noise and random current profiles (default: %(default)s)"
-    )
-    parser.add_argument(
-        "--velocities", type=_floats, default=list(PAPER_MAX_VELOCITIES),
-        help="comma-separated maximum piston velocities in m/s (default: the paper's 0.052,0.131,0.262,0.524)",
-    )  # fmt: skip
-    parser.add_argument(
-        "--currents", type=_floats, default=list(PAPER_CURRENTS),
-        help="comma-separated constant currents in A (default: 0,0.1,...,1)",
-    )  # fmt: skip
-    parser.add_argument(
-        "--varying", default=",".join(VARYING_KINDS),
-        help="comma-separated time-varying-current kinds from steps,random,bandlimited, or 'none' (default: all)",
-    )  # fmt: skip
-    parser.add_argument(
-        "--varying-duration", type=float, default=DEFAULT_VARYING_DURATION,
-        help="recorded seconds per time-varying-current test (default: %(default)g)",
-    )  # fmt: skip
-    parser.add_argument(
-        "--high-currents", type=_floats, default=list(DEFAULT_HIGH_CURRENTS),
-        help="comma-separated constant currents above 1 A for extra sine tests (default: 1.2,...,2; '' for none)",
-    )  # fmt: skip
-    parser.add_argument(
-        "--controller", default=",".join(CONTROLLER_KINDS),
-        help="comma-separated controller-like current kinds from " + ",".join(CONTROLLER_KINDS) + ", or 'none'",
-    )  # fmt: skip
-    parser.add_argument(
-        "--controller-duration", type=float, default=DEFAULT_CONTROLLER_DURATION,
-        help="recorded seconds per controller-like test (default: %(default)g)",
-    )  # fmt: skip
-    parser.add_argument(
-        "--top-current", type=float, default=2.0, help="highest current of the controller-like tests, A (default: 2)"
-    )
-    parser.add_argument(
-        "--precision", type=int, default=10, help="significant digits in a CSV file (default: %(default)s)"
-    )
-    parser.add_argument(
-        "--figures", type=Path, default=None, help="also plot Figs. 2-5 (force vs x and v) into this folder"
-    )
-    parser.add_argument("--quiet", action="store_true", help="no progress bar")
-    parser.epilog = (
-        "With the defaults: 56 paper and varying-current tests, 20 high-current sine tests and the controller-like "
-        "tests (about 3.5 million samples) in well under a minute. Each test's noise and "
-        "random current profile are seeded by (--seed, test name). Example: mrdamper generate-data -o data/rig.npz "
-        "--figures figures/"
-    )
-
-
-def _names(text: str) -> list[str]:
-    return [] if text.strip().lower() == "none" else [k.strip() for k in text.split(",") if k.strip()]
-
-
-def run(args: argparse.Namespace) -> int:
-    """``mrdamper generate-data``: generate, write, summarise."""
-    kinds = _names(args.varying)
-    ctl = _names(args.controller)
-    if args.output.suffix.lower() not in (".npz", ".csv"):
-        raise SystemExit(f"generate-data: --output must end in .npz or .csv, got {args.output}")
-    t0 = time.perf_counter()
-    try:
-        tests = generate_dataset(
-            ts=args.ts, cycles=args.cycles, varying_duration=args.varying_duration, noise_std=args.noise,
-            seed=args.seed, settle_cycles=args.settle_cycles, velocities=args.velocities, currents=args.currents,
-            kinds=kinds, progress=not args.quiet, high_currents=args.high_currents, controller_kinds=ctl,
-            controller_duration=args.controller_duration, top_current=args.top_current,
-        )  # fmt: skip
-    except ValueError as exc:  # bad option values: a one-line error, not a traceback
-        raise SystemExit(f"generate-data: {exc}") from None
-    elapsed = time.perf_counter() - t0
-    write_dataset(tests, args.output, precision=args.precision)
-    families = {}
-    for t in tests:
-        families[t.meta["family"]] = families.get(t.meta["family"], 0) + 1
-    samples = sum(len(t) for t in tests)
-    print(
-        f"wrote {args.output}: {len(tests)} tests ({', '.join(f'{n} {f}' for f, n in families.items())}), "
-        f"{samples} samples at ts = {args.ts:g} s, noise {args.noise:g} N, seed {args.seed}; "
-        f"simulated in {elapsed:.1f} s"
-    )
-    if args.figures is not None:
-        from mr_env.identification.figures import plot_characteristics
-
-        for path in plot_characteristics(tests, args.figures):
-            print(f"wrote {path}")
-    return 0
