@@ -7,16 +7,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mr_env.identification.data import (
-    UTFSM_DIR,
-    DamperTest,
-    DataFormatError,
-    read_dataset,
-    read_utfsm,
-    resample,
-    split_train_validation,
-    write_dataset,
-)
+from mr_env.identification.data import DamperTest, DataFormatError, resample, split_train_validation
+from mr_env.identification.dataset_format import read_dataset, write_dataset
+from mr_env.identification.utfsm import UTFSM_DIR, read_utfsm
 
 UTFSM = UTFSM_DIR
 HEADER = "# units: t=s current=A x=m v=m/s force=N\ntest_id,t,current,x,v,force\n"
@@ -460,7 +453,7 @@ def test_read_utfsm_reads_gzip_like_plain_text(tmp_path):
 
 
 def test_identification_loads_the_shipped_tests_by_name(tmp_path, monkeypatch):
-    from mr_env.identification.train import load_tests
+    from mr_env.identification.loading import load_tests
 
     monkeypatch.chdir(tmp_path)  # no file named utfsm here
     tests, what = load_tests("utfsm", ts=0.001)
