@@ -145,7 +145,8 @@ def open_study(
 def sweep(args: argparse.Namespace) -> Any:
     """Run ``args.trials`` trials of the study (created or continued); returns the study."""
     optuna = require_optuna(args.storage)
-    from agents.train import load_hyperparams, train, write_hyperparams
+    from agents.hyperparameters import load_hyperparams, write_hyperparams
+    from agents.train import train
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)

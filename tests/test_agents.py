@@ -13,9 +13,9 @@ import pytest
 
 import mr_env
 from agents.envs import make_training_env, training_env_kwargs
+from agents.hyperparameters import load_hyperparams, split_hyperparams
 from agents.policy import AgentPolicy
 from agents.residual import make_base
-from agents.train import load_hyperparams, split_hyperparams
 from controllers.cascade import CascadePolicy
 from mrdamper.cli import main
 

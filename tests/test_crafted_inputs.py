@@ -26,8 +26,8 @@ import numpy as np
 import pytest
 
 import mr_env  # noqa: F401  (registers the env)
+from agents.hyperparameters import HYPERPARAMS, load_hyperparams, parse_setting
 from agents.policy import ACTOR_FILE, MODEL_FILE, STATS_FILE, TRAINED, AgentPolicy, PickleTrustWarning, read_stats
-from agents.train import HYPERPARAMS, load_hyperparams, parse_setting
 from mr_env.identification.data import NPZ_FORMAT, UNITS_SI_STRING, DataFormatError, read_dataset
 from mr_env.plants.model_file import load_model
 from mr_env.safety import MAX_NPZ_BYTES_ENV, mask_credentials, read_npz
@@ -120,8 +120,8 @@ def test_every_shipped_hyperparameter_file_still_loads():
     file's algorithm takes its settings."""
     import torch.nn as nn
 
+    from agents.hyperparameters import split_hyperparams
     from agents.policy import ALGORITHMS, algorithm
-    from agents.train import split_hyperparams
 
     files = sorted(HYPERPARAMS.glob("*.yml"))
     assert len(files) >= 8

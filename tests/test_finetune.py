@@ -200,7 +200,7 @@ def test_bad_finetuning_settings_are_clear_errors(tmp_path, argv, match):
 def test_an_unknown_noise_type_is_refused(tmp_path):
     from stable_baselines3 import TD3
 
-    from agents.train import split_hyperparams
+    from agents.hyperparameters import split_hyperparams
 
     with pytest.raises(ValueError, match="normal, correlated"):
         split_hyperparams(TD3, {"policy": "MlpPolicy", "noise_type": "pink"})
