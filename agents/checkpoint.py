@@ -37,7 +37,7 @@ from typing import Any
 
 import numpy as np
 
-from agents.policy import META_FILE, MODEL_FILE, STATS_FILE
+from agents.folders import META_FILE, MODEL_FILE, STATS_FILE
 
 CHECKPOINTS = "checkpoints"
 PREFIX = "step-"

@@ -185,7 +185,8 @@ def init_actor(model: Any, folder: Any) -> Normalizer:
     import torch
     from torch import nn
 
-    from agents.policy import ACTOR_FILE, read_actor_layers
+    from agents.actor import read_actor_layers
+    from agents.folders import ACTOR_FILE
 
     found = read_actor_layers(folder)
     mu = getattr(getattr(model, "actor", None), "mu", None)

@@ -241,10 +241,10 @@ def fit(model: Any, x: np.ndarray, y: np.ndarray, norm: Normalizer, settings: Pr
 
 def agent_actor(model: Any, norm: Normalizer):
     """``obs -> action`` (n, 1) of the model's deterministic policy on raw stacked observations (NumPy inference
-    of the network as it is now, where :func:`agents.policy.numpy_actor` covers it)."""
+    of the network as it is now, where :func:`agents.actor.numpy_actor` covers it)."""
     import torch
 
-    from agents.policy import numpy_actor
+    from agents.actor import numpy_actor
 
     fast = numpy_actor(model)
     if fast is not None:

@@ -23,18 +23,9 @@ import json
 import shutil
 from pathlib import Path
 
-from agents.policy import (
-    ACTOR_FILE,
-    META_FILE,
-    MODEL_FILE,
-    STATS_FILE,
-    TRAINED,
-    agent_folder,
-    load_model,
-    read_stats,
-    shipped_agents,
-    write_actor,
-)
+from agents.actor import write_actor
+from agents.folders import ACTOR_FILE, META_FILE, MODEL_FILE, STATS_FILE, agent_folder, load_model, read_stats
+from agents.shipped import TRAINED, shipped_agents
 
 #: attributes a pretraining step may leave on a model that only training uses
 TRAINING_ONLY = ["demo_x", "demo_y", "replay_buffer"]
@@ -68,7 +59,7 @@ def ship(run: str | Path, name: str, dest: str | Path = TRAINED, trust: bool = F
 
 
 def write_actor_files(folders: list[Path], trust: bool = False) -> list[Path]:
-    """(Re)write :data:`agents.policy.ACTOR_FILE` in each agent folder from its zip and statistics (pickles: only
+    """(Re)write :data:`agents.folders.ACTOR_FILE` in each agent folder from its zip and statistics (pickles: only
     with ``trust``); returns the files written (a model the NumPy actor does not cover gets none)."""
     written = []
     for folder in map(agent_folder, folders):

@@ -40,7 +40,7 @@ import warnings
 from pathlib import Path
 from typing import Any
 
-from agents.policy import ALGORITHMS
+from agents.folders import ALGORITHMS
 from agents.train_cli import add_training_arguments, check_training_arguments, resolve_defaults
 from mr_env.safety import mask_credentials
 

@@ -42,6 +42,7 @@ from typing import Any
 
 import numpy as np
 
+from agents.actor import write_actor
 from agents.checkpoint import (
     EVALUATIONS_FILE,
     EXCLUDE,
@@ -59,6 +60,15 @@ from agents.checkpoint import (
     write_checkpoint,
     write_evaluations,
 )
+from agents.folders import (
+    META_FILE,
+    MODEL_FILE,
+    STATS_FILE,
+    PickleTrustWarning,
+    algorithm,
+    refuse_untrusted,
+    trained_env_id,
+)
 from agents.hyperparameters import (
     accepted_arguments,
     load_hyperparams,
@@ -66,17 +76,7 @@ from agents.hyperparameters import (
     policy_class,
     split_hyperparams,
 )
-from agents.policy import (
-    META_FILE,
-    MODEL_FILE,
-    STATS_FILE,
-    AgentPolicy,
-    PickleTrustWarning,
-    algorithm,
-    refuse_untrusted,
-    trained_env_id,
-    write_actor,
-)
+from agents.policy import AgentPolicy
 from agents.reward import RewardTransform
 from mr_env import ENV_ID
 from mr_env.rollout import episode_metrics, run_policy

@@ -17,8 +17,8 @@ import math
 from pathlib import Path
 from typing import Any
 
+from agents.folders import ALGORITHMS, MODEL_FILE, STATS_FILE
 from agents.hyperparameters import HYPERPARAMS
-from agents.policy import ALGORITHMS, MODEL_FILE, STATS_FILE
 from agents.pretrain import EXPERTS
 from agents.residual import DEFAULT_RESIDUAL_SCALE, RESIDUAL_BASES
 from agents.reward import REWARD_KINDS

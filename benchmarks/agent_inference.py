@@ -1,4 +1,4 @@
-"""A loaded agent's network in NumPy (``agents.policy.numpy_actor``) against SB3's ``predict``, same run.
+"""A loaded agent's network in NumPy (``agents.actor.numpy_actor``) against SB3's ``predict``, same run.
 
     python benchmarks/agent_inference.py --json results/agent_inference.json
 
@@ -25,7 +25,9 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import mr_env  # noqa: E402, F401
-from agents.policy import TRAINED, AgentPolicy, numpy_actor  # noqa: E402
+from agents.actor import numpy_actor  # noqa: E402
+from agents.policy import AgentPolicy  # noqa: E402
+from agents.shipped import TRAINED  # noqa: E402
 
 
 def per_call_us(fn, obs: np.ndarray, repeats: int) -> float:

@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 
 from agents.envs import make_training_env
-from agents.policy import META_FILE, MODEL_FILE, STATS_FILE, algorithm, refuse_untrusted
+from agents.folders import META_FILE, MODEL_FILE, STATS_FILE, algorithm, refuse_untrusted
 from agents.pretrain import Normalizer, PretrainSettings, agent_actor, collect
 from mr_env.results import write_json
 

@@ -24,8 +24,8 @@ from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import VecEnvWrapper
 
 from agents.envs import make_training_env
+from agents.folders import algorithm
 from agents.hyperparameters import load_hyperparams, split_hyperparams
-from agents.policy import algorithm
 from mr_env.results import write_json
 
 

@@ -2,7 +2,7 @@
 
 Each policy family registers its policies from its own layer, in its own module: the model-based policies
 in :mod:`controllers` (``cascade``, ``cascade-paper``, the baselines), the shipped RL agents in
-:mod:`agents.policy`. A new family adds one call (or decorator) next to its policy and the import of its
+:mod:`agents.shipped`. A new family adds one call (or decorator) next to its policy and the import of its
 module in its package's ``__init__`` (so that importing the package registers it)::
 
     from controllers.registry import register_policy

@@ -94,7 +94,7 @@ def load_agent(spec: str, trust: bool = False) -> tuple[str, Any]:
         raise ValueError(f"--agent {spec!r}: unknown algorithm {algo!r}; accepted: SAC, TD3, PPO, A2C, DDPG, DQN")
     if not Path(path).is_file():
         raise ValueError(f"--agent {spec!r}: no such file {path!r}")
-    from agents.policy import refuse_untrusted
+    from agents.folders import refuse_untrusted
 
     refuse_untrusted(trust, f"--agent {spec!r}: an SB3 zip", "mrdamper evaluate --trust-pickle")
     try:

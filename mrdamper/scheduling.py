@@ -34,7 +34,7 @@ def pool_of(name: str, agents: dict[str, Any]) -> str | None:
     """The pool a policy joins in a batch: its own name where its registered class declares itself ``poolable``
     (:class:`controllers.base.BatchPolicy`), else its registry entry's ``pool`` hint (a shipped residual agent's
     base), or an ``--agent`` folder's residual base; None: none."""
-    from agents.policy import residual_base
+    from agents.folders import residual_base
 
     agent = agents.get(name)
     if agent is None:
@@ -47,7 +47,7 @@ def pool_of(name: str, agents: dict[str, Any]) -> str | None:
 
 
 def _cost(name: str, agents: dict[str, Any]) -> float:
-    from agents.policy import agent_cost
+    from agents.folders import agent_cost
 
     agent = agents.get(name)
     if agent is None:

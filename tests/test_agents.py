@@ -317,7 +317,8 @@ def test_learning_curves_figure(ppo_run, tmp_path):
 
 @pytest.mark.parametrize("version", mr_env.ENV_VERSIONS)
 def test_shipped_agents_load_by_name_and_describe_their_training(version):
-    from agents.policy import shipped_agents, shipped_folder, trained_env_id
+    from agents.folders import trained_env_id
+    from agents.shipped import shipped_agents, shipped_folder
     from controllers.registry import make_policy
     from mrdamper.evaluate import default_policies
 
@@ -470,13 +471,14 @@ def _actions(policy, seed=3, steps=200):
     return np.concatenate(out)
 
 
-@pytest.mark.parametrize("name", __import__("agents.policy").policy.shipped_agents(0))
+@pytest.mark.parametrize("name", __import__("agents.shipped").shipped.shipped_agents(0))
 def test_actor_file_gives_the_zips_actions(name, tmp_path):
     """Every shipped agent: the deterministic actions without pickle (agent.json, actor.npz) are bitwise those of
     the pickle path (agent.zip, vecnormalize.pkl, loaded with trust=True)."""
     import shutil
 
-    from agents.policy import ACTOR_FILE, TRAINED, PickleTrustWarning
+    from agents.folders import ACTOR_FILE, PickleTrustWarning
+    from agents.shipped import TRAINED
 
     assert (TRAINED / "v0" / name / ACTOR_FILE).is_file()  # shipped beside the zip
     bare = tmp_path / name
@@ -495,7 +497,8 @@ def test_actor_file_gives_the_zips_actions(name, tmp_path):
 
 def test_actor_file_loads_without_torch():
     code = (
-        "import sys, gymnasium as gym, mr_env; from agents.policy import AgentPolicy, TRAINED; "
+        "import sys, gymnasium as gym, mr_env; from agents.policy import AgentPolicy; "
+        "from agents.shipped import TRAINED; "
         "p = AgentPolicy.load(TRAINED / 'v0' / 'dagger', gym.make('MRDamperForceTracking-v0', duration=0.005)); "
         "o, _ = p.predict(__import__('numpy').zeros(8, 'float32'), None, True); print('torch' in sys.modules)"
     )
@@ -506,8 +509,9 @@ def test_actor_file_loads_without_torch():
 def test_actor_file_of_another_zip_is_ignored_and_a_corrupt_one_refused(tmp_path):
     import shutil
 
-    from agents.policy import ACTOR_FILE, TRAINED
+    from agents.folders import ACTOR_FILE
     from agents.ship import main as ship_main
+    from agents.shipped import TRAINED
 
     env = gym.make_vec(V0, num_envs=3, duration=0.05)
     other = tmp_path / "other"
@@ -532,7 +536,7 @@ def test_actor_file_of_another_zip_is_ignored_and_a_corrupt_one_refused(tmp_path
 
 
 def test_agents_run_only_on_the_env_version_they_were_trained_on():
-    from agents.policy import shipped_folder
+    from agents.shipped import shipped_folder
 
     v0_agent = shipped_folder("dagger", 0)
     AgentPolicy.load(v0_agent, gym.make(mr_env.env_id(0), duration=0.005))  # loads for v0

@@ -26,8 +26,10 @@ import numpy as np
 import pytest
 
 import mr_env  # noqa: F401  (registers the env)
+from agents.folders import ACTOR_FILE, MODEL_FILE, STATS_FILE, PickleTrustWarning, read_stats
 from agents.hyperparameters import HYPERPARAMS, load_hyperparams, parse_setting
-from agents.policy import ACTOR_FILE, MODEL_FILE, STATS_FILE, TRAINED, AgentPolicy, PickleTrustWarning, read_stats
+from agents.policy import AgentPolicy
+from agents.shipped import TRAINED
 from mr_env.identification.data import NPZ_FORMAT, UNITS_SI_STRING, DataFormatError, read_dataset
 from mr_env.plants.model_file import load_model
 from mr_env.safety import MAX_NPZ_BYTES_ENV, mask_credentials, read_npz
@@ -120,8 +122,8 @@ def test_every_shipped_hyperparameter_file_still_loads():
     file's algorithm takes its settings."""
     import torch.nn as nn
 
+    from agents.folders import ALGORITHMS, algorithm
     from agents.hyperparameters import split_hyperparams
-    from agents.policy import ALGORITHMS, algorithm
 
     files = sorted(HYPERPARAMS.glob("*.yml"))
     assert len(files) >= 8
@@ -274,7 +276,7 @@ EVALUATE += ["--seeds", "1", "--duration", "0.15", "--settle", "0.1", "--no-plot
 def test_evaluate_with_its_defaults_loads_no_pickle(tmp_path):
     """The default set (every shipped agent among it) evaluates without unpickling anything or importing torch
     or SB3 (the next test is its control: the probe sees both)."""
-    from agents.policy import shipped_agents
+    from agents.shipped import shipped_agents
 
     found = _probe([*EVALUATE, "--out", str(tmp_path / "default")], tmp_path)
     assert found["rc"] == 0 and found["pickle"] == [] and found["imported"] == []

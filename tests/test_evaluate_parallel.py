@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 from test_evaluate_batch import SCENARIOS, figures
 
-from agents.policy import AgentPolicy, shipped_folder
+from agents.policy import AgentPolicy
+from agents.shipped import shipped_folder
 from controllers.oracle import model_memory
 from controllers.registry import _REGISTRY, make_policy, register_policy
 from mr_env import env_version

@@ -121,7 +121,7 @@ def test_layer_norm_critics_and_a_plain_actor():
     from stable_baselines3 import TD3
     from torch import nn
 
-    from agents.policy import numpy_actor
+    from agents.actor import numpy_actor
 
     env = make_training_env(2, 1, history=2, **KW)
     model = TD3(layer_norm_critic_policy_class(), env, seed=0, device="cpu", policy_kwargs={"net_arch": [32, 32]})
@@ -260,8 +260,8 @@ def test_init_from_starts_at_the_clone_and_a_frozen_actor_stays_it(tmp_path):
 def test_init_from_refuses_an_actor_of_other_layers(tmp_path):
     from stable_baselines3 import TD3
 
+    from agents.actor import write_actor
     from agents.finetune import init_actor
-    from agents.policy import write_actor
 
     env = make_training_env(2, 1, history=2, **KW)
     small = TD3("MlpPolicy", env, seed=0, device="cpu", policy_kwargs={"net_arch": [16]})
@@ -282,8 +282,8 @@ def test_advantage_critics_split_the_state_value_from_the_action_effect(tmp_path
     import torch
     from stable_baselines3 import TD3
 
+    from agents.actor import numpy_actor
     from agents.finetune import advantage_critic_policy_class
-    from agents.policy import numpy_actor
 
     env = make_training_env(2, 1, history=2, **KW)
     kw = {"net_arch": [32, 32], "advantage_scale": 0.05}

@@ -13,7 +13,8 @@ import pytest
 import mr_env
 from agents.envs import make_training_env, training_env_kwargs
 from agents.finetune import make_callback
-from agents.policy import AgentPolicy, algorithm
+from agents.folders import algorithm
+from agents.policy import AgentPolicy
 from agents.pretrain import Normalizer, PretrainSettings, collect, fit
 from agents.residual import make_base
 from agents.reward import RewardTransform
@@ -175,7 +176,7 @@ def test_crossq_and_recurrent_ppo_train_and_run(tmp_path, algo):
     env = gym.make_vec(ENV_ID, num_envs=2, duration=0.01)
     with pytest.raises(ValueError, match="has no actor.npz"):  # the NumPy actor does not cover them: pickle only
         AgentPolicy.load(out, env)
-    from agents.policy import PickleTrustWarning
+    from agents.folders import PickleTrustWarning
 
     with pytest.warns(PickleTrustWarning):
         policy = AgentPolicy.load(out, env, trust=True)  # our own run
@@ -227,7 +228,7 @@ def test_td3_bc_keeps_the_actor_during_warmup_then_clones_the_demonstrations():
 
 @pytest.mark.parametrize("algo", ["td3", "sac", "ppo", "crossq"])
 def test_numpy_inference_is_the_sb3_policy(algo):
-    from agents.policy import numpy_actor
+    from agents.actor import numpy_actor
 
     env = make_training_env(2, 1, history=4, history_encoding="diff", **KW)
     model = algorithm(algo)("MlpPolicy", env, seed=0, device="cpu")

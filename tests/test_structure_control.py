@@ -163,7 +163,8 @@ def test_iso2631_wk_matches_the_standard_table():
 
 def test_an_agent_of_another_env_version_refuses_the_inner_loop():
     """The inner loop's observation is v1's causal layout: a v0 agent (trained on the feasible reference) refuses."""
-    from agents.policy import AgentPolicy, shipped_folder
+    from agents.policy import AgentPolicy
+    from agents.shipped import shipped_folder
 
     env = building(duration=0.1, plant="hammerstein")
     with pytest.raises(ValueError, match="trained on MRDamperForceTracking-v0 and cannot run on .*-v1"):

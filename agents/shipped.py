@@ -1,0 +1,77 @@
+"""The agents shipped with the package (``agents/trained/``): their folders per env version, and their registration
+as policies by name (``mrdamper evaluate --policies NAME``), done when this module is imported (importing
+:mod:`agents` imports it)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from agents.folders import META_FILE, _is_agent_folder, _meta, agent_cost, residual_base, trained_env_id
+from agents.policy import AgentPolicy
+from controllers.registry import register_policy
+from mr_env import ENV_VERSION, ENV_VERSIONS, env_id, env_version
+
+#: the agents shipped with the package, one folder each (``mrdamper evaluate --policies NAME``), trained on the env's
+#: newest version; those trained on an earlier version N under ``trained/vN/`` (:func:`shipped_folder`)
+TRAINED = Path(__file__).resolve().parent / "trained"
+
+
+def _trained_dir(version: int) -> Path:
+    return TRAINED if version == ENV_VERSION else TRAINED / f"v{env_version(env_id(version))}"
+
+
+def shipped_agents(version: int = ENV_VERSION) -> list[str]:
+    """Names of the agents shipped for the env's ``version`` (folders holding an agent: :func:`shipped_folder`)."""
+    where = _trained_dir(version)
+    if not where.is_dir():
+        return []
+    return sorted(p.name for p in where.iterdir() if _is_agent_folder(p))
+
+
+def shipped_folder(name: str, version: int = ENV_VERSION) -> Path:
+    """The folder of the shipped agent ``name`` trained on the env's ``version`` (``ValueError`` naming the
+    versions it is shipped for where it has none for this one)."""
+    folder = _trained_dir(version) / name
+    if not (folder / META_FILE).is_file():
+        have = [env_id(v) for v in ENV_VERSIONS if (_trained_dir(v) / name / META_FILE).is_file()]
+        raise ValueError(
+            f"no shipped agent {name!r} trained on {env_id(version)}"
+            + (f"; it is shipped for {', '.join(have)}" if have else f"; shipped: {', '.join(shipped_agents(version))}")
+        )
+    return folder
+
+
+def rl_available() -> bool:
+    """Whether Stable-Baselines3 (and torch) can be imported, without importing them."""
+    import importlib.util
+
+    return importlib.util.find_spec("stable_baselines3") is not None and importlib.util.find_spec("torch") is not None
+
+
+def _shipped_builder(name: str) -> Any:
+    def build(env: Any) -> AgentPolicy:  # the agent of that name trained on the env's version
+        config = getattr(getattr(env, "unwrapped", env), "config", None)
+        version = env_version(config.env_id) if getattr(config, "env_id", None) else ENV_VERSION
+        return AgentPolicy.load(shipped_folder(name, version), env)
+
+    return build
+
+
+# every shipped agent is a policy by name, run in the version of the env it is given; those trained on the newest
+# version are in the default set where SB3 and torch can be imported
+_newest = shipped_agents()
+for _name in sorted({n for v in ENV_VERSIONS for n in shipped_agents(v)}):
+    _folder = shipped_folder(_name, ENV_VERSION if _name in _newest else next(
+        v for v in reversed(ENV_VERSIONS) if _name in shipped_agents(v)
+    ))  # fmt: skip
+    _base = residual_base(_folder)
+    register_policy(
+        _name,
+        _shipped_builder(_name),
+        family="agents",
+        default=rl_available() and _name in _newest,
+        description="shipped" if _name in _newest else f"shipped for {trained_env_id(_meta(_folder))} only",
+        cost=agent_cost(_folder),
+        pool=None if _base == "none" else _base,  # its residual base pools with that controller
+    )
