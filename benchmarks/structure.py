@@ -32,7 +32,7 @@ import mr_env  # noqa: F401  (registers the env ids)
 from controllers.structure import make_structure_controller
 from mr_env.results import provenance, write_json
 from mr_env.structures.metrics import building_metrics, car_metrics, run_structure_episode
-from mrdamper import tables
+from mrdamper import table_catalogue, tables
 
 DEFAULT_INNER = ("clipped-optimal", "cascade", "pid", "inverse", "residual-td3")
 
@@ -173,7 +173,7 @@ def main(argv: list[str] | None = None) -> int:
     md = []
     for sc in scenarios:
         rows = [r for (_, s, _), r in zip(jobs, results, strict=True) if s == sc]
-        header, cells = tables.structure_rows(sc, rows)
+        header, cells = table_catalogue.structure_rows(sc, rows)
         title = describe(args, sc)
         print(title)
         print(render(header, cells, markdown=False))

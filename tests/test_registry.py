@@ -78,7 +78,7 @@ def _registries():
     from mr_env.signals.disturbances import DISTURBANCES
     from mr_env.signals.excitation import EXCITATIONS
     from mr_env.signals.references import REFERENCES
-    from mrdamper import tables
+    from mrdamper import table_catalogue
 
     def signal(registry):
         return registry.register, lambda name: registry._entries.pop(name)
@@ -90,7 +90,7 @@ def _registries():
         "disturbance": signal(DISTURBANCES),
         "excitation": signal(EXCITATIONS),
         "model file format": (model_file.register_format, model_file._FORMATS.pop),
-        "table": (lambda n, f: tables.register_table(n, "docs/results/x.json")(f), tables.TABLES.pop),
+        "table": (lambda n, f: table_catalogue.register_table(n, "docs/results/x.json")(f), table_catalogue.TABLES.pop),
     }
 
 

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from mrdamper import tables
+from mrdamper import table_catalogue
 
 ROOT = Path(__file__).resolve().parents[1]
 PATH = ROOT / "benchmarks" / "structure.py"
@@ -34,9 +34,9 @@ def test_comparison_smoke(bench, tmp_path, capsys):
     ]  # fmt: skip
     assert all(r["energy_residual"] < 1e-9 for r in building)
     assert data["provenance"]["command"]
-    header, rows = tables.structure_rows("building", building)
+    header, rows = table_catalogue.structure_rows("building", building)
     assert rows[0][1:7] == ["1.000"] * 6  # the uncontrolled row normalises the J-indices
-    header, rows = tables.structure_rows("car", data["scenarios"]["car"]["rows"])
+    header, rows = table_catalogue.structure_rows("car", data["scenarios"]["car"]["rows"])
     assert rows[0][3] == "1.000"  # passive-off against itself
     assert "| lqg+cascade |" in md.read_text()
 
@@ -63,5 +63,5 @@ def test_the_docs_tables_are_registered():
         "structure-timing",
         "structure-agent",
     ):
-        assert name in tables.TABLES
+        assert name in table_catalogue.TABLES
         assert f"<!-- table:{name} -->" in (ROOT / "docs" / "structures.md").read_text()

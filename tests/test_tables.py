@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from mrdamper import tables
+from mrdamper import table_catalogue, tables
 from mrdamper.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -82,7 +82,7 @@ def test_a_json_without_provenance_or_an_unknown_table_is_a_clear_error(tmp_path
 
 def test_register_table_and_markdown_errors():
     with pytest.raises(ValueError, match="already registered"):
-        tables.register_table("table1", "docs/results/table1.json")(lambda d: ([], []))
+        table_catalogue.register_table("table1", "docs/results/table1.json")(lambda d: ([], []))
     with pytest.raises(ValueError, match="2 columns"):
         tables.markdown(["a", "b"], [["1"]])
     assert tables.markdown(["a", "b"], [["x|y", "1"]]) == "| a | b |\n| --- | ---: |\n| x\\|y | 1 |"

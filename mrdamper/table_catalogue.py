@@ -1,0 +1,469 @@
+"""The catalogue of generated tables (``mrdamper tables``): the registry (:class:`Table`, :data:`TABLES`,
+:func:`register_table`) and every table of README and docs, each a function from its results JSON to a header and
+rows of text. A new table: one :func:`register_table` call here, and the markers in the page where it goes
+(:mod:`mrdamper.tables`)."""
+
+from __future__ import annotations
+
+import math
+import re
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+from mr_env.registry import check_name_free
+
+Rows = tuple[list[str], list[list[str]]]
+
+
+@dataclass(frozen=True)
+class Table:
+    """A generated table: ``render(json content) -> (header, rows)`` of the JSON at ``source``."""
+
+    name: str
+    source: str
+    render: Callable[[Any], Rows]
+    align: str = ""  # one of "l"/"r" per column (default: first left, the rest right)
+
+
+TABLES: dict[str, Table] = {}
+
+
+def register_table(name: str, source: str, align: str = "") -> Callable[[Callable[[Any], Rows]], Callable]:
+    """Decorator: register the decorated ``render`` function as the table ``name`` read from ``source``."""
+
+    def add(render: Callable[[Any], Rows]) -> Callable[[Any], Rows]:
+        taken = TABLES.get(name)
+        check_name_free("table", name, None if taken is None else taken.render, render)
+        if taken is not None and (taken.source, taken.align) != (source, align):
+            raise ValueError(f"table {name!r} is already registered from {taken.source} (align {taken.align!r})")
+        TABLES[name] = Table(name, source, render, align)
+        return render
+
+    return add
+
+
+# ---- the tables -------------------------------------------------------------------------------------
+def _f(x: float, digits: int = 1) -> str:
+    return f"{x:.{digits}f}"
+
+
+def _cell(row: dict[str, Any]) -> str:
+    """A policy's RMSE (N); a limit row that is not a bound (on a plant the model is not) says so."""
+    return _f(row["rmse"]) + (" (model replay)" if row.get("bound") == "model replay" else "")
+
+
+def _results(data: dict[str, Any]) -> dict[tuple[str, str], dict[str, Any]]:
+    return {(r["scenario"], r["policy"]): r for r in data["results"]}
+
+
+@register_table("evaluate-rmse", "docs/results/evaluate.json")
+def _evaluate_rmse(data: dict[str, Any]) -> Rows:
+    """RMSE (N) per scenario and policy of the default evaluation (first training seed of each agent)."""
+    by = _results(data)
+    scenarios = list(dict.fromkeys(r["scenario"] for r in data["results"]))
+    policies = [p for p in dict.fromkeys(r["policy"] for r in data["results"]) if not re.search(r"-s\d+$", p)]
+    bounds = {r["policy"] for r in data["results"] if r.get("bound")}
+    names = [f"{p} (limit: non-causal bound)" if p in bounds else p for p in policies]
+    header = ["scenario (plant/reference/excitation/δ/variation)", *names, "F* infeasible"]
+    rows = [
+        [sc, *(_cell(by[(sc, p)]) for p in policies), f"{by[(sc, policies[0])]['infeasible']:.1%}"] for sc in scenarios
+    ]
+    return header, rows
+
+
+def _seeds_table(data: dict[str, Any]) -> Rows:
+    """An ``agents.seeds`` JSON: the reference policies' RMSE and each group's mean ± std (n) and ÷ cascade."""
+    first = data["table"][0]
+    refs = [k for k, v in first.items() if k != "scenario" and not isinstance(v, dict)]
+    groups = [k for k, v in first.items() if isinstance(v, dict)]
+    header = ["scenario", *(f"{r} RMSE (N)" for r in refs)]
+    intervals = "interval" in first[groups[0]]  # agents.seeds --bootstrap: 95 % intervals over both kinds of seed
+    for g in groups:
+        if intervals:
+            s = first[g]
+            n = f"{s['training_seeds']} × {s['evaluation_seeds']} seeds"
+            header += [f"{g} mean [95 % interval] ({n})", f"÷ {refs[0]} [95 % interval]"]
+        else:
+            header += [f"{g} (mean ± std, n)", "÷ cascade"]
+    rows = []
+    for row in data["table"]:
+        cells = [row["scenario"], *(_f(row[r]) for r in refs)]
+        for g in groups:
+            s = row[g]
+            if intervals:
+                lo, hi = s["interval"]
+                rlo, rhi = s["ratio_interval"]
+                cells += [f"{s['mean']:.1f} [{lo:.1f}, {hi:.1f}]", f"{s['ratio']:.2f} [{rlo:.2f}, {rhi:.2f}]"]
+            else:
+                cells += [f"{s['mean']:.1f} ± {s['std']:.1f} ({s['n']})", f"{s['ratio']:.2f}"]
+        rows.append(cells)
+    return header, rows
+
+
+register_table("evaluate-seeds", "docs/results/evaluate-seeds.json")(_seeds_table)
+register_table("evaluate-mismatch-seeds", "docs/results/evaluate-mismatch-seeds.json")(_seeds_table)
+
+
+@register_table("table1", "docs/results/table1.json")
+def _table1(data: dict[str, Any]) -> Rows:
+    """Table I: max |e| / RMSE (N) over the metrics window, the paper's beside ours (* = above the paper)."""
+    names = list(data["controllers"])
+    header = ["reference", "paper (Table I)", *names]
+    rows = []
+    for signal, per in data["results"].items():
+        paper = data["paper"][signal]
+        cells = [signal, f"{paper['max_error']:.4g} / {paper['rmse']:.4g}"]
+        for n in names:
+            w, ok = per[n]["window"], per[n]["at_or_below_paper"]
+            cells.append(
+                f"{w['max_error']:.3g}{'' if ok['max_error'] else '*'} / {w['rmse']:.3g}{'' if ok['rmse'] else '*'}"
+            )
+        rows.append(cells)
+    return header, rows
+
+
+def _identification(data: dict[str, Any], by_velocity: bool = False) -> Rows:
+    """An identification benchmark JSON: each model against the paper's target (where it has one), over all
+    its validation tests, (``by_velocity``) per peak velocity, and the inverse -> forward round trip."""
+
+    def row(name: str, tests: str, max_error: float, target: str, rmse: float, unit: str) -> list[str]:
+        return [name, tests, f"{max_error:.4g} {unit}", target, f"{rmse:.4g} {unit}"]
+
+    header = ["model", "tests", "max |e|", "paper's target", "RMSE"]
+    rows = []
+    for kind in ("forward", "inverse"):
+        m = data.get(kind)
+        if not m:
+            continue
+        unit, t = m.get("unit", ""), m.get("target")
+        if t:
+            met = "met" if t["met"] else "**not met**"
+            target = f"≤ {t['bound']:g} {unit}: {met}"
+            rows.append(row(kind, f"{t['n_tests']} at {t['velocity']:g} m/s", t["max_error"], target, t["rmse"], unit))
+        o = m["overall"]
+        rows.append(row(kind, f"all {o['n_tests']}", o["max_error"], "–", o["rmse"], unit))
+        for v, b in (m.get("by_velocity") or {}).items() if by_velocity else ():
+            rows.append(row(kind, f"{b['n_tests']} at {float(v):g} m/s", b["max_error"], "–", b["rmse"], unit))
+    rt = data.get("round_trip")
+    if rt:  # the force the forward model gives for the inverse's current
+        rows.append(
+            row("inverse → forward", f"{rt['n_tests']} constant-current", rt["force_max"], "–", rt["force_rmse"], "N")
+        )
+    return header, rows
+
+
+register_table("identification", "docs/results/identification.json", align="llrlr")(_identification)
+register_table("identification-utfsm", "docs/results/identification-utfsm.json", align="llrlr")(
+    lambda data: _identification(data, by_velocity=True)
+)
+
+
+@register_table("limits", "docs/results/limits.json", align="lrlrrrrl")
+def _limits(data: dict[str, Any]) -> Rows:
+    """Each scenario's limit (bound or model-optimal replay) and every policy's RMSE (N) with its ratio to it."""
+    policies = [p for p in data["rows"][0]["mean_rmse"] if p != "oracle"]
+    header = ["scenario", "limit (N)", "limit is", *(f"{p} (N, × limit)" for p in policies), "targets"]
+    rows = []
+    for r in data["rows"]:
+        cells = [r["scenario"], _f(r["mean_rmse"]["oracle"]), "bound" if r["limit_is_bound"] else "model replay"]
+        cells += [f"{_f(r['mean_rmse'][p])} ({r['ratio_to_limit'][p]:.2f}×)" for p in policies]
+        cells.append("; ".join(f"{name} {'met' if ok else 'NOT met'}" for name, ok in r["targets"].items()))
+        rows.append(cells)
+    return header, rows
+
+
+@register_table("limits-compute", "docs/results/limits.json")
+def _limits_compute(data: dict[str, Any]) -> Rows:
+    """Compute per 10 kHz sample and env (µs, mean over the scenarios, one run) and its ratio to the cascade's."""
+    us = data["policy_us"]
+    rows = [[p, f"{v:.1f}", f"{v / us['cascade']:.2f}"] for p, v in us.items()]
+    rows.append(["oracle, slowest solve of a 1.5 s episode", f"{data['oracle_max_solve_s']:.1f} s", "–"])
+    return ["policy", "µs per sample", "÷ cascade"], rows
+
+
+@register_table("cascade-variation", "docs/results/cascade.json")
+def _cascade_variation(data: dict[str, Any]) -> Rows:
+    """Under temperature / degradation: RMSE (N) and the ratio to the same policy's nominal RMSE, for the cascade
+    and ``cascade-adaptive`` (target ≤ 1.5×)."""
+    header = ["scenario", "cascade (N)", "÷ its nominal", "cascade-adaptive (N)", "÷ its nominal"]
+    rows = []
+    for r in data["rows"]:
+        if "variation_ratio" not in r:
+            continue
+        rows.append(
+            [
+                r["scenario"],
+                _f(r["rmse"]["cascade"], 2),
+                f"{r['variation_ratio']:.2f}",
+                _f(r["rmse"]["cascade-adaptive"], 2),
+                f"{r['variation_ratio_adaptive']:.2f}",
+            ]
+        )
+    return header, rows
+
+
+@register_table("rl-control-rate", "docs/results/rl_design.json")
+def _control_rate(data: dict[str, Any]) -> Rows:
+    """The cascade's own action held for k env steps: RMSE (N) and saturation per scenario."""
+    rows = data["control_rate"]
+    scenarios = list(dict.fromkeys(r["scenario"] for r in rows))
+    holds = list(dict.fromkeys(r["hold"] for r in rows))
+    by = {(r["scenario"], r["hold"]): r for r in rows}
+    header = ["cascade action held for", *scenarios]
+    body = [
+        [f"{h} step{'s' * (h > 1)} ({h * 0.1:g} ms)"]
+        + [f"{by[(s, h)]['rmse']:.1f} N ({by[(s, h)]['saturation']:.0%} saturated)" for s in scenarios]
+        for h in holds
+    ]
+    return header, body
+
+
+@register_table("rl-learning-signal", "docs/results/rl_design.json")
+def _learning_signal(data: dict[str, Any]) -> Rows:
+    """Per-step mean training reward of the cascade, PID and 0 A under each reward transform, and the share
+    of the range that separates the cascade from PID."""
+    rows = data["learning_signal"]
+    first = rows[0]
+    header = [
+        "training reward",
+        f"cascade ({first['rmse_cascade']:.1f} N)",
+        f"PID ({first['rmse_pid']:.1f} N)",
+        f"0 A ({first['rmse_passive-off']:.0f} N)",
+        "(cascade − PID) / range",
+    ]
+    body = [
+        [r["transform"], *(f"{r[k]:.3g}" for k in ("reward_cascade", "reward_pid", "reward_passive-off")),
+         f"{r['separation']:.4f}"]
+        for r in rows
+    ]  # fmt: skip
+    return header, body
+
+
+@register_table("throughput-random", "docs/results/throughput_random.json", align="lrrl")
+def _throughput_random(data: dict[str, Any]) -> Rows:
+    """The training mix against the default env at N rows: resets, a whole episode, the memory floor, memory."""
+    n = data["num_envs"]
+    resets = data["vector_reset_all_rows_s_by_scenario"]
+    default, mix = data["default_episode_s"], data["training_mix_episode_s"]
+    rows = [[f"reset of {n} rows: {name}", f"{s:.3f} s", "", "≤ 0.2 s"] for name, s in resets.items()]
+    rows += [
+        [f"one whole episode of {n} rows (reset and 15 000 steps): default env", f"{default:.2f} s", "1.00", ""],
+        ["the same: training mix", f"{mix:.2f} s", f"{mix / default:.2f}", "≤ 1.5 × default"],
+        [
+            "of which the plant's memory alone (no env)",
+            f"{data['training_mix_memory_run_s']:.2f} s",
+            f"{data['ratio_memory_run_over_default_episode']:.2f}",
+            "",
+        ],
+    ]
+    for name in ("default", "training_mix"):
+        m = data[f"{name}_memory"]
+        rows.append([f"reset peak allocation, {name.replace('_', ' ')}", f"{m['reset_peak_mib']:.0f} MiB", "", ""])
+    return ["measurement", "figure", "× default episode", "target"], rows
+
+
+@register_table("rl-throughput", "docs/results/rl_throughput.json", align="lrrrrl")
+def _rl_throughput(data: dict[str, Any]) -> Rows:
+    """SB3 training env-steps/s on the training env against Pendulum-v1 (medians), with the env's share of it."""
+    rows = []
+    for algo in ("ppo", "sac"):
+        d = data[algo]
+        per_run = ", ".join(f"{r:.2f}" for r in d.get("ratio_per_run", [d["ratio"]]))
+        rows.append(
+            [algo.upper(), f"{d['ours']:.0f}", f"{d['pendulum']:.0f}", f"{d['ratio']:.2f} ({per_run})",
+             f"{d['env_share']:.0%} ({d['pendulum_env_share']:.0%})", "≥ 1.0"]
+        )  # fmt: skip
+    header = ["algorithm", "ours (steps/s)", "Pendulum-v1 (steps/s)", "ratio (per run)", "in the env (Pendulum)"]
+    return [*header, "goal"], rows
+
+
+@register_table("evaluate-speed", "docs/results/evaluate_speed.json", align="lrrrl")
+def _evaluate_speed(data: dict[str, Any]) -> Rows:
+    """``mrdamper evaluate``'s defaults by how they are run (one after the other, same machine), and the CLI."""
+    rows = [
+        [c["configuration"], f"{c['wall_s']:.1f}", f"{c['cpu_s']:.1f}", f"{c['ratio']:.2f}", ""]
+        for c in data["configurations"]
+    ]
+    if "cli_wall_s" in data:
+        cli = f"{data['cli_wall_s']:.1f}"
+        rows.append(["`mrdamper evaluate` (CLI: imports, tables, plots)", cli, "", "", "≤ 60 s"])
+    rows.append(["same figures in every configuration (bitwise)", "yes" if data["same_figures"] else "NO", "", "", ""])
+    return ["how it runs", "wall (s)", "CPU (s)", "× first", "target"], rows
+
+
+@register_table("evaluate-speed-parts", "docs/results/evaluate_speed.json", align="lrrrl")
+def _evaluate_speed_parts(data: dict[str, Any]) -> Rows:
+    """Where the main job's time goes: each process of the last configuration, its policies' compute and the rest."""
+    rows = []
+    for j, part in enumerate(data["parts"]):
+        own = sorted(part["policy_s"].items(), key=lambda x: -x[1])
+        rows.append([
+            str(j), f"{part['wall_s']:.1f}", f"{sum(t for _, t in own):.1f}", f"{part['rest_s']:.1f}",
+            ", ".join(f"{name} {t:.1f}" for name, t in own),
+        ])  # fmt: skip
+    return ["process", "wall (s)", "policies' compute (s)", "envs, episodes, bookkeeping (s)", "per policy (s)"], rows
+
+
+@register_table("leak", "docs/results/leak.json")
+def _leak(data: dict[str, Any]) -> Rows:
+    """RMSE (N) of every policy on the v0 observation and on v1's, the same episodes (``benchmarks/leak.py``)."""
+    policies = data["policies"]
+    rows = []
+    for sc, cells in data["table"].items():
+        v0, v1 = sorted(next(iter(cells.values())))
+        rows.append([sc, *(f"{_f(cells[p][v0])} → {_f(cells[p][v1])}" for p in policies)])
+    return ["scenario", *(f"{p} v0 → v1" for p in policies)], rows
+
+
+@register_table("causal-rates", "docs/results/causal_rates.json")
+def _causal_rates(data: dict[str, Any]) -> Rows:
+    """The cascade's RMSE (N) with the observation's F*', F*'' from backward differences or a TD (several ω)."""
+    keys = list(data["geometric_mean"])
+    rows = [[sc, *(_f(row[k], 2) for k in keys)] for sc, row in data["table"].items()]
+    rows.append(["geometric mean", *(_f(data["geometric_mean"][k], 2) for k in keys)])
+    names = [k if k == "backward" else f"TD, ω = {k[3:]} rad/s" for k in keys]
+    return ["scenario", *(f"{n} (N)" for n in names)], rows
+
+
+# ---- the structures in the loop (benchmarks/structure.py) ----------------------------------------------
+def structure_rows(scenario: str, rows: list[dict[str, Any]]) -> Rows:
+    """The structure benchmark's table (``benchmarks/structure.py``): a building's J-indices (normalised by the
+    uncontrolled row) or a car's metrics (beside passive-off), the tracking RMSE beside them."""
+    from mr_env.structures.metrics import BUILDING_METRICS, j_indices
+
+    def f(x: float | None, digits: int = 2) -> str:
+        return "—" if x is None or not math.isfinite(x) else f"{x:.{digits}f}"
+
+    if scenario == "building":
+        ref = next(r for r in rows if r["controller"] == "uncontrolled")
+        header = ["controller", "J peak drift", "J rms drift", "J peak acc", "J rms acc", "J peak shear",
+                  "J rms shear", "peak drift mm", "peak acc m/s²", "peak F N", "RMSE N", "RMSE diss. N"]  # fmt: skip
+        cells = []
+        for r in rows:
+            j = j_indices(r, ref)
+            cells.append(
+                [
+                    r["controller"],
+                    *(f(j[f"J_{m}"], 3) for m in BUILDING_METRICS),
+                    f(r["peak_drift"] * 1e3, 3),
+                    f(r["peak_acceleration"]),
+                    f(r["peak_force"], 0),
+                    f(r["tracking_rmse"], 1),
+                    f(r["tracking_rmse_dissipative"], 1),
+                ]  # fmt: skip
+            )
+        return header, cells
+    ref = next(r for r in rows if r["controller"] == "passive-off")
+    header = ["controller", "rms acc m/s²", "W_k rms acc m/s²", "vs passive-off", "rms travel mm", "peak travel mm",
+              "rms tyre load / static", "peak F N", "RMSE N", "RMSE diss. N"]  # fmt: skip
+    cells = [
+        [
+            r["controller"],
+            f(r["rms_acceleration"], 3),
+            f(r["rms_weighted_acceleration"], 3),
+            f(r["rms_weighted_acceleration"] / ref["rms_weighted_acceleration"], 3),
+            f(r["rms_travel"] * 1e3, 2),
+            f(r["peak_travel"] * 1e3, 2),
+            f(r["rms_tyre_load"], 4),
+            f(r["peak_force"], 0),
+            f(r["tracking_rmse"], 1),
+            f(r["tracking_rmse_dissipative"], 1),
+        ]  # fmt: skip
+        for r in rows
+    ]
+    return header, cells
+
+
+@register_table("structure-building", "docs/results/structure.json")
+def _structure_building(data: dict[str, Any]) -> Rows:
+    return structure_rows("building", data["scenarios"]["building"]["rows"])
+
+
+@register_table("structure-car", "docs/results/structure.json")
+def _structure_car(data: dict[str, Any]) -> Rows:
+    return structure_rows("car", data["scenarios"]["car"]["rows"])
+
+
+@register_table("structure-building-rig", "docs/results/structure-rig.json")
+def _structure_building_rig(data: dict[str, Any]) -> Rows:
+    return structure_rows("building", data["scenarios"]["building"]["rows"])
+
+
+@register_table("structure-timing", "docs/results/structure-timing.json")
+def _structure_timing(data: dict[str, Any]) -> Rows:
+    us = data["us_per_step"]
+    rows = []
+    for plant, envs in us.items():
+        base = envs["force-tracking"]
+        rows += [[plant, name, f"{value:.1f}", f"{value / base:.2f}"] for name, value in envs.items()]
+    return ["plant", "env", "µs per step", "× force tracking"], rows
+
+
+@register_table("structure-agent", "docs/results/structure-agent.json")
+def _structure_agent(data: dict[str, Any]) -> Rows:
+    header = ["controller", "J peak drift", "J rms drift", "J peak acc", "J rms acc", "peak drift mm", "peak acc m/s²"]
+    rows = [
+        [
+            name,
+            *(f"{r[k]:.3f}" for k in ("J_peak_drift", "J_rms_drift", "J_peak_acceleration", "J_rms_acceleration")),
+            f"{r['peak_drift'] * 1e3:.3f}",
+            f"{r['peak_acceleration']:.2f}",
+        ]  # fmt: skip
+        for name, r in data["rows"].items()
+    ]
+    return header, rows
+
+
+# ---- RL fine-tuning from the clone (docs/rl.md) ----------------------------------------------------------
+@register_table("finetune-runs", "docs/results/finetune.json")
+def _finetune_runs(data: dict[str, Any]) -> Rows:
+    """Fine-tuning runs (``python -m agents.curves LABEL=FOLDER ... --json``): their settings and the periodic
+    evaluation's RMSE (N) at each step count any of them reached."""
+    runs = data["runs"]
+    steps = sorted({t for r in runs for t in r["timesteps"]})
+
+    def settings(r: dict[str, Any]) -> str:
+        s = r["settings"]
+        if max(r["timesteps"]) == 0:
+            return "the clone (0 RL steps)"
+        bc = "kept" if not s.get("bc_anneal") else f"annealed over {s['bc_anneal'] // 1000} k"
+        return f"{s['policy']}, {s['reward']} reward, γ {s['gamma']:.3f}, α {s['td3bc_alpha']:g}, BC {bc}"
+
+    rows = []
+    for r in runs:
+        at = dict(zip(r["timesteps"], r["rmse"], strict=True))
+        rows.append([r["label"], settings(r), *(_f(at[t]) if t in at else "" for t in steps)])
+    return ["run", "settings", *(f"{t // 1000} k" for t in steps)], rows
+
+
+@register_table("critic-gradient", "docs/results/critic_gradient.json", align="lrrrrr")
+def _critic_gradient(data: dict[str, Any]) -> Rows:
+    """``benchmarks/critic_gradient.py``: how often a fine-tuning critic's ∂Q/∂a points where the cascade's
+    correction does, on the states its agent visits."""
+    rows = [
+        [r.get("label") or r["folder"], f"{r['timesteps'] // 1000} k", f"{r['agreement']:.3f}",
+         f"{r['correlation']:.3f}", f"{r['gradient_rms']:.3g}", f"{r['q_rms']:.3g}"]
+        for r in data["runs"]
+    ]  # fmt: skip
+    return ["run (checkpoint)", "steps", "sign agreement", "r", "RMS ∂Q/∂a", "RMS Q"], rows
+
+
+@register_table("float32-sensitivity", "docs/results/float32_sensitivity.json")
+def _float32_sensitivity(data: dict[str, Any]) -> Rows:
+    """``benchmarks/float32_sensitivity.py``: each agent's RMSE and max |e| (N) with its rows inferred together and
+    one by one (float32 rounding alone)."""
+    agents = list(data["table"])
+    scenarios = list(data["table"][agents[0]])
+    header = ["scenario", *(f"{a} {m} (N)" for a in agents for m in ("RMSE", "max |e|"))]
+    rows = []
+    for sc in scenarios:
+        cells = [sc]
+        for a in agents:
+            c = data["table"][a][sc]
+            t, o = c["together"], c["one by one"]
+            cells += [f"{t['rmse']:.2f} → {o['rmse']:.2f}", f"{t['max_error']:.1f} → {o['max_error']:.1f}"]
+        rows.append(cells)
+    change = data["largest_relative_change"]
+    rows.append(["largest relative change", *(f"{change[a][m]:.1%}" for a in agents for m in ("rmse", "max_error"))])
+    return header, rows
