@@ -26,7 +26,7 @@ from mr_env.env import OBS
 from mr_env.metrics import tracking_metrics
 from mr_env.plants.linear_block import LinearBlock, LinearBlockParams
 from mr_env.signals.disturbances import paper_disturbance
-from mr_env.signals.references import Sine
+from mr_env.signals.shapes import Sine
 
 TS = 1e-4
 PARAMS = LinearBlockParams()

@@ -11,7 +11,7 @@ import pytest
 import mr_env
 from mr_env.env import OBS, MRDamperForceTrackingEnv, ObservationScales
 from mr_env.plants import LinearBlock
-from mr_env.signals.references import Sine
+from mr_env.signals.shapes import Sine
 
 
 def make(**kw):

@@ -4,8 +4,9 @@ import numpy as np
 import pytest
 
 from mr_env.signals import DISTURBANCES, REFERENCES, make_disturbance, make_reference, register_reference
+from mr_env.signals.base import CallableSignal
 from mr_env.signals.disturbances import PAPER_DISTURBANCE_AMPLITUDE
-from mr_env.signals.references import CallableSignal, Sine
+from mr_env.signals.shapes import Sine
 
 T = np.arange(0.0, 1.0, 1e-5)
 

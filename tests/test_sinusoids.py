@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from mr_env.signals.excitation import RoadExcitation
-from mr_env.signals.references import Multisine, RandomMultisine, RandomSteps
+from mr_env.signals.random_signals import RandomMultisine, RandomSteps
+from mr_env.signals.shapes import Multisine
 from mr_env.signals.sinusoids import BLOCK, grid_step, rotation_table, sinusoid_sums
 
 T = np.arange(15001) * 1e-4  # the env's default grid

@@ -1,5 +1,6 @@
 """Signals: reference forces, disturbances δ(t) and piston excitation, with a common interface."""
 
+from mr_env.signals.base import Signal, SignalLike
 from mr_env.signals.disturbances import DISTURBANCES, make_disturbance, register_disturbance
 from mr_env.signals.excitation import (
     EXCITATIONS,
@@ -13,7 +14,7 @@ from mr_env.signals.excitation import (
     register_excitation,
     sine_excitation,
 )
-from mr_env.signals.references import REFERENCES, Signal, SignalLike, make_reference, register_reference
+from mr_env.signals.references import REFERENCES, make_reference, register_reference
 
 __all__ = [
     "DISTURBANCES",

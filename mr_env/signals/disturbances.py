@@ -1,6 +1,6 @@
 """Lumped disturbances δ(t) (N), entering the linear block beside its input (eq. 3).
 
-Disturbances are :class:`~mr_env.signals.references.Signal` objects (only the value is used), so any
+Disturbances are :class:`~mr_env.signals.base.Signal` objects (only the value is used), so any
 reference shape can serve as a disturbance and users can pass their own instance or a function of t.
 
 Built-in names (``disturbance=`` in the env):
@@ -20,14 +20,9 @@ from typing import Any
 
 import numpy as np
 
-from mr_env.signals.references import (
-    Constant,
-    RandomMultisine,
-    RandomSteps,
-    SignalLike,
-    SignalRegistry,
-    Sine,
-)
+from mr_env.signals.base import SignalLike, SignalRegistry
+from mr_env.signals.random_signals import RandomMultisine, RandomSteps
+from mr_env.signals.shapes import Constant, Sine
 
 #: Amplitude of the paper's δ(t), eq. (22): 1 kN / (4π) (N).
 PAPER_DISTURBANCE_AMPLITUDE = 1000.0 / (4.0 * np.pi)

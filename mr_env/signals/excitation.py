@@ -31,7 +31,7 @@ from typing import Any
 
 import numpy as np
 
-from mr_env.signals.references import SignalLike, SignalRegistry
+from mr_env.signals.base import SignalLike, SignalRegistry
 from mr_env.signals.sinusoids import ROW_CHUNK, grid_step, sinusoid_sums
 
 #: Half of the RD-8041-1 stroke (74 mm): the largest displacement magnitude an excitation may reach (m).
@@ -645,7 +645,7 @@ class RowExcitations(Excitation):
 
 
 class ExcitationRegistry(SignalRegistry):
-    """:class:`~mr_env.signals.references.SignalRegistry` for excitations: ``None`` means ``"none"`` and a
+    """:class:`~mr_env.signals.base.SignalRegistry` for excitations: ``None`` means ``"none"`` and a
     plain function ``f(t) -> (x, v)`` is wrapped as :class:`CallableExcitation`."""
 
     def make(self, spec: ExcitationSpec, **kwargs: Any) -> Excitation | SignalLike:
