@@ -76,7 +76,7 @@ def _registries():
     from mr_env.plants import base as plants
     from mr_env.plants import model_file
     from mr_env.signals.disturbances import DISTURBANCES
-    from mr_env.signals.excitation import EXCITATIONS
+    from mr_env.signals.excitation_registry import EXCITATIONS
     from mr_env.signals.references import REFERENCES
     from mrdamper import table_catalogue
 

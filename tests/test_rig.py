@@ -13,12 +13,7 @@ from mr_env.plants.rig import (
     simulate,
     simulate_sine,
 )
-from mr_env.signals.excitation import (
-    PAPER_AMPLITUDE,
-    PAPER_FREQUENCIES,
-    NoExcitation,
-    SineExcitation,
-)
+from mr_env.signals.excitation import PAPER_AMPLITUDE, PAPER_FREQUENCIES, NoExcitation, SineExcitation
 
 # RIG.md, "Expected behaviour (X = 20.85 mm, steady state, RK4 at 100 µs)": per frequency (Hz),
 # peak force (N) and energy per cycle (J) at 0, 0.5, 1 A.

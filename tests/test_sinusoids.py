@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from mr_env.signals.excitation import RoadExcitation
 from mr_env.signals.random_signals import RandomMultisine, RandomSteps
+from mr_env.signals.road import RoadExcitation
 from mr_env.signals.shapes import Multisine
 from mr_env.signals.sinusoids import BLOCK, grid_step, rotation_table, sinusoid_sums
 

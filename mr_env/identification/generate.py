@@ -33,14 +33,8 @@ import numpy as np
 
 from mr_env.identification.data import DamperTest, write_dataset
 from mr_env.plants.rig import BoucWenParams, simulate
-from mr_env.signals.excitation import (
-    PAPER_AMPLITUDE,
-    PAPER_MAX_VELOCITIES,
-    Excitation,
-    NoExcitation,
-    RoadExcitation,
-    SineExcitation,
-)
+from mr_env.signals.excitation import PAPER_AMPLITUDE, PAPER_MAX_VELOCITIES, Excitation, NoExcitation, SineExcitation
+from mr_env.signals.road import RoadExcitation
 
 #: The paper's currents: 0 to 1 A in 0.1 A steps.
 PAPER_CURRENTS = tuple(round(0.1 * k, 1) for k in range(11))

@@ -26,7 +26,8 @@ from typing import Any
 
 import numpy as np
 
-from mr_env.signals.excitation import Excitation, RoadExcitation, SineExcitation
+from mr_env.signals.excitation import Excitation, SineExcitation
+from mr_env.signals.road import RoadExcitation
 
 #: Switching periods of the random currents, in samples (every sample … every 0.1 s at 10 kHz).
 HOLDS = (1, 10, 100, 1000)

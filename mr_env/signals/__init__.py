@@ -2,19 +2,17 @@
 
 from mr_env.signals.base import Signal, SignalLike
 from mr_env.signals.disturbances import DISTURBANCES, make_disturbance, register_disturbance
-from mr_env.signals.excitation import (
+from mr_env.signals.excitation import CallableExcitation, check_motion, sine_excitation
+from mr_env.signals.excitation_registry import (
     EXCITATIONS,
-    CallableExcitation,
     ExcitationRegistry,
     MixedExcitation,
-    RoadExcitation,
     RowExcitations,
-    check_motion,
     make_excitation,
     register_excitation,
-    sine_excitation,
 )
 from mr_env.signals.references import REFERENCES, make_reference, register_reference
+from mr_env.signals.road import RoadExcitation
 
 __all__ = [
     "DISTURBANCES",
