@@ -3,7 +3,8 @@
 * :class:`EsoSmcPolicy` — the paper's ESO-based sliding-mode controller (ERRATA.md conventions), on the
   linear block (``plant="linear"``);
 * :class:`CascadePolicy` — the paper's cascade on the current-driven plants (ESO-SMC + the identified
-  model's inverse, coil lag modelled); :class:`PaperCascadePolicy` — the cascade as printed;
+  model's inverse, coil lag modelled); :class:`PaperCascadePolicy` — the cascade as printed
+  (:mod:`controllers.paper_cascade`);
 * baselines on the current: :class:`ClippedOptimalPolicy` (Dyke et al. 1996), :class:`InverseOnlyPolicy`,
   :class:`CurrentPidPolicy`, :class:`ConstantCurrentPolicy`;
 * :class:`PidPolicy` — a discrete PID baseline;
@@ -18,9 +19,13 @@ Importing this package registers the model-based policies by name (:mod:`control
 ``mrdamper table1`` (:mod:`controllers.table1`) reproduces the paper's Table I with them.
 """
 
+# the cascades first: the registry's order (``mrdamper evaluate``'s lists of policies) is the order of import
+from controllers.cascade import CascadePolicy
+from controllers.paper_cascade import PaperCascadePolicy
+
+# isort: split
 from controllers.base import EnvInterface, ObservationPolicy, env_interface
 from controllers.baselines import ClippedOptimalPolicy, ConstantCurrentPolicy, CurrentPidPolicy, InverseOnlyPolicy
-from controllers.cascade import CascadePolicy, PaperCascadePolicy
 from controllers.differentiator import TrackingDifferentiator
 from controllers.eso import PAPER_GAINS, ExtendedStateObserver, current_estimator_gain
 from controllers.eso_smc import EsoSmcPolicy

@@ -10,7 +10,8 @@ import pytest
 
 import mr_env  # noqa: F401  (registers the env)
 from controllers.baselines import ClippedOptimalPolicy, ConstantCurrentPolicy, CurrentPidPolicy, InverseOnlyPolicy
-from controllers.cascade import CascadePolicy, PaperCascadePolicy
+from controllers.cascade import CascadePolicy
+from controllers.paper_cascade import PaperCascadePolicy
 from mr_env.rollout import run_policy
 from mrdamper.cli import main
 
