@@ -139,7 +139,7 @@ LOOKAHEAD = 2
 
 def reset_components(components: Sequence[Any], rngs: Sequence[np.random.Generator]) -> None:
     """``c.reset(rng)`` for every pair, in order; components of one type with a ``reset_many(components, rngs)``
-    (the same numbers and generator states, in one pass: :meth:`mr_env.signals.references.RandomSteps.reset_many`)
+    (the same numbers and generator states, in one pass: :meth:`mr_env.signals.random_signals.RandomSteps.reset_many`)
     are reset together."""
     if len({id(g) for g in rngs}) < len(rngs) or len({id(c) for c in components}) < len(components):
         for c, rng in zip(components, rngs, strict=True):  # shared objects: the order of the draws matters

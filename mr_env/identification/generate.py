@@ -39,14 +39,8 @@ from mr_env.identification.current_profiles import (
 from mr_env.identification.data import DamperTest
 from mr_env.plants.rig import BoucWenParams
 from mr_env.plants.rig_simulation import simulate
-from mr_env.signals.excitation import (
-    PAPER_AMPLITUDE,
-    PAPER_MAX_VELOCITIES,
-    Excitation,
-    NoExcitation,
-    RoadExcitation,
-    SineExcitation,
-)
+from mr_env.signals.excitation import PAPER_AMPLITUDE, PAPER_MAX_VELOCITIES, Excitation, NoExcitation, SineExcitation
+from mr_env.signals.road import RoadExcitation
 
 #: The paper's currents: 0 to 1 A in 0.1 A steps.
 PAPER_CURRENTS = tuple(round(0.1 * k, 1) for k in range(11))

@@ -42,7 +42,7 @@ class HammersteinModel:
 
     @classmethod
     def load(cls, path_or_name: str | Path = "forward", ts: float | None = None) -> HammersteinModel:
-        """From a forward model file or shipped name (see :func:`mr_env.plants.rnn.load_model`)."""
+        """From a forward model file or shipped name (see :func:`mr_env.plants.model_file.load_model`)."""
         return cls(load_model(path_or_name, ts=ts))
 
     def nonlinear_force(self, current: np.ndarray, x: np.ndarray, v: np.ndarray) -> np.ndarray:
