@@ -26,7 +26,7 @@ import numpy as np
 
 #: accepted transforms
 REWARD_KINDS = ("env", "scale", "log")
-#: the env's force scale of the reward (N), :class:`mr_env.env.ObservationScales`' default
+#: the env's force scale of the reward (N), :class:`mr_env.env_config.ObservationScales`' default
 FORCE_SCALE = 3000.0
 
 

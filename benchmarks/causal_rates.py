@@ -21,7 +21,7 @@ from leak import run_arguments  # (benchmarks/: the folder of the script run)
 
 from controllers.differentiator import TrackingDifferentiator
 from controllers.registry import make_policy, register_policy
-from mr_env.env import OBS, OBS_BOUND
+from mr_env.env_config import OBS, OBS_BOUND
 from mr_env.results import write_json
 from mrdamper.evaluate import Scenario, evaluate
 

@@ -39,7 +39,7 @@ from typing import Any
 
 from threadpoolctl import threadpool_limits
 
-from mr_env.env import EnvConfig
+from mr_env.env_config import EnvConfig
 from mr_env.results import write_json
 from mr_env.rollout import METRICS
 from mrdamper.evaluate import Scenario, default_policies, evaluate

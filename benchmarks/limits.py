@@ -21,6 +21,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 from typing import Any
 
@@ -78,27 +79,22 @@ def measure(scenario: Scenario, seeds: int, duration: float) -> dict[str, Any]:
     return out
 
 
-def _job(args: tuple) -> dict[str, Any]:
-    return measure(*args)
-
-
-def run(scenarios: list[Scenario], seeds: int, duration: float, jobs: int) -> list[dict[str, Any]]:
+def run(scenarios: list[Scenario], seeds: int, duration: float, jobs: int,
+        measure_one: Callable[[Scenario, int, float], dict[str, Any]] = measure, desc: str = "limits",
+        ) -> list[dict[str, Any]]:  # fmt: skip
+    """``measure_one`` on every scenario, over ``jobs`` processes, with a progress bar."""
     from tqdm.auto import tqdm
 
-    work = [(s, seeds, duration) for s in scenarios]
-    bar = tqdm(total=len(work), desc="limits", unit="scenario", file=sys.stderr)
-    results = []
-    if jobs <= 1:
-        for w in work:
-            results.append(_job(w))
-            bar.update()
-    else:
+    n = len(scenarios)
+    with tqdm(total=n, desc=desc, unit="scenario", file=sys.stderr) as bar:
+        if jobs <= 1:
+            return [bar.update() or measure_one(s, seeds, duration) for s in scenarios]
+        results = []
         with ProcessPoolExecutor(jobs) as pool:
-            for r in pool.map(_job, work):
+            for r in pool.map(measure_one, scenarios, [seeds] * n, [duration] * n):
                 results.append(r)
                 bar.update()
-    bar.close()
-    return results
+        return results
 
 
 def report(results: list[dict[str, Any]]) -> dict[str, Any]:
@@ -146,8 +142,11 @@ def report(results: list[dict[str, Any]]) -> dict[str, Any]:
     return {"rows": rows, "policy_us": us, "oracle_max_solve_s": max(solve), "missed": missed}
 
 
-def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawTextHelpFormatter)
+def scenario_main(argv: list[str] | None, doc: str, measure_one: Callable[[Scenario, int, float], dict[str, Any]],
+                  report_all: Callable[[list[dict[str, Any]]], dict[str, Any]], desc: str) -> int:  # fmt: skip
+    """The command line this benchmark and those that measure its scenarios share: ``--seeds``, ``--duration``,
+    ``--jobs``, ``--limit`` and ``--json``; ``report_all`` prints and returns the JSON's body."""
+    p = argparse.ArgumentParser(description=doc.split("\n\n")[0], formatter_class=argparse.RawTextHelpFormatter)
     p.add_argument("--seeds", type=int, default=2, help="episodes per scenario (default 2)")
     p.add_argument("--duration", type=float, default=1.5, help="episode length in s (default 1.5)")
     p.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
@@ -156,11 +155,15 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     if args.seeds < 1 or args.duration <= 0.1 or args.jobs < 1:
         p.error("--seeds and --jobs must be >= 1 and --duration > 0.1 s (the metrics start at 0.1 s)")
-    results = run(SCENARIOS[: args.limit], args.seeds, args.duration, args.jobs)
-    out = {"seeds": args.seeds, "duration_s": args.duration, "preview_samples": PREVIEW, **report(results)}
+    results = run(SCENARIOS[: args.limit], args.seeds, args.duration, args.jobs, measure_one, desc)
+    out = {"seeds": args.seeds, "duration_s": args.duration, "preview_samples": PREVIEW, **report_all(results)}
     if args.json:
         write_json(args.json, out)
     return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    return scenario_main(argv, __doc__, measure, report, "limits")
 
 
 if __name__ == "__main__":

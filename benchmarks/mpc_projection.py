@@ -12,17 +12,13 @@ beside the limit of those episodes: RMSE (N) after 0.1 s, mean over the seeds, a
 
 from __future__ import annotations
 
-import argparse
-import sys
-from concurrent.futures import ProcessPoolExecutor
 from typing import Any
 
 import numpy as np
-from limits import PREVIEW, SCENARIOS  # (benchmarks/: the folder of the script run)
+from limits import PREVIEW, scenario_main  # (benchmarks/: the folder of the script run)
 
 from controllers.mpc import CausalMpcPolicy, MpcPolicy
 from controllers.oracle import OraclePolicy
-from mr_env.results import write_json
 from mr_env.rollout import episode_metrics, run_policy
 from mrdamper.evaluate import Scenario
 
@@ -54,10 +50,6 @@ def measure(scenario: Scenario, seeds: int, duration: float) -> dict[str, Any]:
     return out
 
 
-def _job(args: tuple) -> dict[str, Any]:
-    return measure(*args)
-
-
 def report(results: list[dict[str, Any]]) -> dict[str, Any]:
     """Means and ratios to the limit, printed; the geometric mean of the ratios over the Hammerstein scenarios."""
     labels = [v[0] for v in VARIANTS]
@@ -79,31 +71,7 @@ def report(results: list[dict[str, Any]]) -> dict[str, Any]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawTextHelpFormatter)
-    p.add_argument("--seeds", type=int, default=2, help="episodes per scenario (default 2)")
-    p.add_argument("--duration", type=float, default=1.5, help="episode length in s (default 1.5)")
-    p.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
-    p.add_argument("--limit", type=int, default=None, help="only the first N scenarios")
-    p.add_argument("--json", metavar="PATH", help="write the results as JSON")
-    args = p.parse_args(argv)
-    if args.seeds < 1 or args.duration <= 0.1 or args.jobs < 1:
-        p.error("--seeds and --jobs must be >= 1 and --duration > 0.1 s (the metrics start at 0.1 s)")
-    from tqdm.auto import tqdm
-
-    work = [(s, args.seeds, args.duration) for s in SCENARIOS[: args.limit]]
-    with tqdm(total=len(work), desc="mpc projection", unit="scenario", file=sys.stderr) as bar:
-        if args.jobs <= 1:
-            results = [bar.update() or _job(w) for w in work]
-        else:
-            results = []
-            with ProcessPoolExecutor(args.jobs) as pool:
-                for r in pool.map(_job, work):
-                    results.append(r)
-                    bar.update()
-    out = {"seeds": args.seeds, "duration_s": args.duration, "preview_samples": PREVIEW, **report(results)}
-    if args.json:
-        write_json(args.json, out)
-    return 0
+    return scenario_main(argv, __doc__, measure, report, "mpc projection")
 
 
 if __name__ == "__main__":

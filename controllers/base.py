@@ -5,7 +5,7 @@ Every controller here is a *policy* with Stable-Baselines3's signature::
     action, state = policy.predict(observation, state=None, episode_start=None, deterministic=True)
 
 * ``observation``: one env observation, shape ``(8,)``, or a batch ``(n, 8)`` (indices
-  :class:`mr_env.env.OBS`, normalised by the env's ``obs_scales``). NaN/inf or a wrong shape raise
+  :class:`mr_env.env_config.OBS`, normalised by the env's ``obs_scales``). NaN/inf or a wrong shape raise
   ``ValueError``.
 * ``state``: the controller's memory (observer estimate, filter states, integrator …), a float64 array
   of shape ``(n, state_dim)``; ``None`` means "fresh" (every row is initialised from ``observation``).
@@ -33,7 +33,7 @@ from typing import Any, ClassVar, Protocol
 
 import numpy as np
 
-from mr_env.env import OBS, ObservationScales
+from mr_env.env_config import OBS, ObservationScales
 from mr_env.plants.linear_block import LinearBlockParams
 
 N_OBS = len(OBS)
@@ -261,7 +261,7 @@ class ObservationPolicy(ABC):
         if obs.ndim != 2 or obs.shape[1] != d or obs.shape[0] == 0:
             extra = " and the env's preview" if d > N_OBS else ""
             raise ValueError(
-                f"observation must have shape ({d},) or (n, {d}) (indices mr_env.env.OBS{extra}), "
+                f"observation must have shape ({d},) or (n, {d}) (indices mr_env.env_config.OBS{extra}), "
                 f"got {np.shape(observation)}"
             )
         finite = np.isfinite(obs)

@@ -22,7 +22,7 @@ from controllers.base import ObservationPolicy
 from controllers.cascade import Model, RnnBank, check_model, current_interface
 from controllers.pid import PidGains, PidPolicy
 from controllers.registry import register_policy
-from mr_env.env import OBS
+from mr_env.env_config import OBS
 
 
 class InverseOnlyPolicy(ObservationPolicy):

@@ -58,7 +58,7 @@ from controllers.eso import ExtendedStateObserver
 from controllers.eso_smc import DEFAULT_EPS, DEFAULT_PHI
 from controllers.registry import register_policy
 from controllers.smc import SlidingModeGains, SlidingModeLaw
-from mr_env.env import OBS
+from mr_env.env_config import OBS
 from mr_env.plants.gated import GatedModel, _solve_current
 from mr_env.plants.gated_inverse import GatedInverse
 from mr_env.plants.gated_scalar import ScalarGatedStep, solve_current_scalar

@@ -46,7 +46,7 @@ from controllers.base import EnvInterface, ObservationPolicy, env_interface
 from controllers.differentiator import TrackingDifferentiator
 from controllers.eso import ExtendedStateObserver
 from controllers.smc import SlidingModeGains, SlidingModeLaw
-from mr_env.env import OBS
+from mr_env.env_config import OBS
 
 DERIVATIVES = ("exact", "td")
 OBSERVER_GAINS = ("bandwidth", "paper")

@@ -47,7 +47,7 @@ from controllers.base import N_OBS, EnvInterface, ObservationPolicy, env_interfa
 from controllers.cascade import OMEGA_O_TS, check_model
 from controllers.eso import ExtendedStateObserver
 from controllers.registry import register_policy
-from mr_env.env import OBS, preview_scales
+from mr_env.env_config import OBS, preview_scales
 from mr_env.plants.gated import GatedModel
 from mr_env.plants.gated_scalar import ScalarGatedStep
 from mr_env.plants.linear_block import discrete_tf, zoh_discretize

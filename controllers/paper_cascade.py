@@ -21,7 +21,7 @@ from controllers.eso import ExtendedStateObserver
 from controllers.eso_smc import DEFAULT_EPS, DEFAULT_PHI
 from controllers.registry import register_policy
 from controllers.smc import SlidingModeLaw
-from mr_env.env import OBS
+from mr_env.env_config import OBS
 
 #: Gains of :class:`PaperCascadePolicy` (see the module docstring).
 PAPER_C = 2000.0

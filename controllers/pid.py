@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from controllers.base import EnvInterface, ObservationPolicy, env_interface
-from mr_env.env import OBS
+from mr_env.env_config import OBS
 from mr_env.plants.linear_block import LinearBlockParams
 
 #: Default closed-loop pole for the pole-placement tuning (rad/s), see :meth:`PidPolicy.from_env`.

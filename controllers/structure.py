@@ -7,7 +7,7 @@ controller that has any force-tracking policy of the registry make the damper fo
   estimate weighting the inter-story drifts gives F* = −K ẑ.
 * :class:`SkyhookDemand` — Karnopp's skyhook (1974) on the car's body velocity, with a groundhook share on the
   wheel's: F* = c_sky v_s − c_gnd v_u (the damper's force convention: F > 0 resists extension).
-* :class:`HierarchicalController` — outer law → F* → the force-tracking observation of ``mr_env.env.OBS``,
+* :class:`HierarchicalController` — outer law → F* → the force-tracking observation of ``mr_env.env_config.OBS``,
   built causally (:class:`mr_env.structures.tracking.CausalTrackingObservation`) → the inner policy → the current.
 * :func:`make_structure_controller` — by name: ``"passive-off"``/``"passive-on"`` (constant current; the
   uncontrolled structure is the env with ``plant="none"``), ``"<outer>+<inner>"`` with an inner policy name of

@@ -25,7 +25,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from mr_env.env import OBS_BOUND
+from mr_env.env_config import OBS_BOUND
 
 #: accepted values of ``encoding``
 ENCODINGS = ("raw", "diff")
@@ -142,7 +142,7 @@ class HistoryObservation(gym.ObservationWrapper):
     ## Observation Space
 
     ``Box(-b, b, (length · 8,), float32)``, b = 10 (``"raw"``) or 20 (``"diff"``, a difference of two
-    entries in ±10). Entry ``j · 8 + k`` is entry ``k`` of :class:`mr_env.env.OBS`:
+    entries in ±10). Entry ``j · 8 + k`` is entry ``k`` of :class:`mr_env.env_config.OBS`:
 
     | block j | ``encoding="raw"``                  | ``encoding="diff"``                         |
     |---------|-------------------------------------|---------------------------------------------|

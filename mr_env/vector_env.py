@@ -28,7 +28,8 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from mr_env import SIGNALS_VERSION
-from mr_env.env import OBS, OBS_BOUND, EnvConfig, PlantActionMap, band_entries
+from mr_env.env import PlantActionMap, band_entries
+from mr_env.env_config import OBS, OBS_BOUND, EnvConfig
 
 INFO_KEYS = (
     "reference", "reference_raw", "band_low", "band_high", "force", "error", "action_physical", "infeasible_fraction"

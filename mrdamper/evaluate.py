@@ -34,7 +34,7 @@ from typing import Any
 from tqdm.auto import tqdm
 
 from mr_env import ENV_ID, ENV_VERSION, env_id  # (importing mr_env registers the env)
-from mr_env.env import EnvConfig
+from mr_env.env_config import EnvConfig
 from mr_env.rollout import METRICS, Episode
 from mrdamper.batches import EvaluationRun, evaluate_part
 from mrdamper.report import format_tables, plot, write_outputs

@@ -173,6 +173,25 @@ def _limits(data: dict[str, Any]) -> Rows:
     return header, rows
 
 
+@register_table("mpc-projection", "docs/results/mpc_projection.json", align="lrrrrr")
+def _mpc_projection(data: dict[str, Any]) -> Rows:
+    """``mpc`` and ``mpc-causal`` tracking the reference as given or clipped to their model's band: RMSE (N) and
+    × the limit of the same episodes; the geometric mean over the Hammerstein scenarios last; (default) marks the
+    shipped choice."""
+    labels = list(data["geomean_ratio_hammerstein"])
+    shipped = set(data["defaults"].values())
+    header = ["scenario", "limit (N)", *(f"{k}{' (default)' if k in shipped else ''}" for k in labels)]
+    rows = [
+        [r["scenario"], _f(r["mean_rmse"]["limit"])]
+        + [f"{_f(r['mean_rmse'][k])} ({r['ratio_to_limit'][k]:.2f}×)" for k in labels]
+        for r in data["rows"]
+    ]
+    rows.append(
+        ["geometric mean × limit, Hammerstein", "–"] + [f"{v:.2f}×" for v in data["geomean_ratio_hammerstein"].values()]
+    )
+    return header, rows
+
+
 @register_table("limits-compute", "docs/results/limits.json")
 def _limits_compute(data: dict[str, Any]) -> Rows:
     """Compute per 10 kHz sample and env (µs, mean over the scenarios, one run) and its ratio to the cascade's."""

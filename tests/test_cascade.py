@@ -244,7 +244,7 @@ def test_clipped_optimal_policy(env):
     """Dyke et al.'s law: I_max where |F| must grow towards F*, 0 A otherwise."""
     policy = ClippedOptimalPolicy.from_env(env)
     obs, _ = env.reset(seed=0)
-    from mr_env.env import OBS
+    from mr_env.env_config import OBS
 
     batch = np.repeat(obs[None], 4, axis=0)
     for j, (force, error) in enumerate(((0.1, 0.05), (0.1, -0.05), (-0.1, -0.05), (-0.1, 0.05))):

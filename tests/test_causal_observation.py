@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 
 import mr_env
-from mr_env.env import OBS, MRDamperForceTrackingEnv
+from mr_env.env import MRDamperForceTrackingEnv
+from mr_env.env_config import OBS
 
 DURATION = 0.03
 REF_ENTRIES = [OBS.REF, OBS.REF_RATE, OBS.REF_ACC]

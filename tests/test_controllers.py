@@ -22,7 +22,7 @@ from controllers import (
     pole_placement_gains,
 )
 from controllers.eso import augmented_model, continuous_error_poles
-from mr_env.env import OBS
+from mr_env.env_config import OBS
 from mr_env.metrics import tracking_metrics
 from mr_env.plants.linear_block import LinearBlock, LinearBlockParams
 from mr_env.signals.disturbances import paper_disturbance

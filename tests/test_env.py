@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 import mr_env
-from mr_env.env import OBS, MRDamperForceTrackingEnv, ObservationScales
+from mr_env.env import MRDamperForceTrackingEnv
+from mr_env.env_config import OBS, ObservationScales
 from mr_env.plants import LinearBlock
 from mr_env.signals.shapes import Sine
 

@@ -12,7 +12,7 @@ from controllers.eso_smc import EsoSmcPolicy
 from controllers.mpc import MpcPolicy, box_least_squares
 from controllers.oracle import OraclePolicy
 from controllers.registry import make_policy, policy_entry
-from mr_env.env import OBS
+from mr_env.env_config import OBS
 from mr_env.rollout import episode_metrics, run_policy
 
 ENV = "MRDamperForceTracking-v0"

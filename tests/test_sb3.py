@@ -13,7 +13,7 @@ from stable_baselines3.common.evaluation import evaluate_policy  # noqa: E402
 from stable_baselines3.common.monitor import Monitor  # noqa: E402
 
 from mr_env import ENV_ID  # noqa: E402
-from mr_env.env import OBS  # noqa: E402
+from mr_env.env_config import OBS  # noqa: E402
 from mr_env.sb3 import Sb3VecEnv, make_sb3_vec_env  # noqa: E402
 
 DURATION = 0.005  # 50 steps at ts = 1e-4

@@ -10,7 +10,7 @@ import pytest
 import controllers  # noqa: F401
 import mr_env  # noqa: F401
 from controllers.structure import HierarchicalController, LqgDemand, SkyhookDemand, make_structure_controller
-from mr_env.env import OBS, ObservationScales
+from mr_env.env_config import OBS, ObservationScales
 from mr_env.structures.metrics import (
     building_metrics,
     car_metrics,

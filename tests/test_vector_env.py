@@ -7,7 +7,7 @@ from gymnasium.vector import AutoresetMode
 from gymnasium.wrappers.vector import RecordEpisodeStatistics
 
 from mr_env import ENV_ID
-from mr_env.env import OBS
+from mr_env.env_config import OBS
 from mr_env.vector_env import INFO_KEYS, MRDamperForceTrackingVectorEnv
 
 DURATION = 0.02  # 200 steps at ts = 1e-4

@@ -8,7 +8,8 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from mr_env.env import OBS_BOUND, PlantActionMap, _action_value, _positive, check_step
+from mr_env.env import PlantActionMap, _action_value, check_step
+from mr_env.env_config import OBS_BOUND, _positive
 from mr_env.plants import make_plant
 from mr_env.plants.base import check_current_max
 from mr_env.structures.building import DYKE_SCALE, ShearBuilding

@@ -3,7 +3,7 @@ run on it unchanged.
 
 :class:`ForceTrackingInterface` carries what a policy of :mod:`controllers` is built from (``ts``, the
 observation scales of ``MRDamperForceTracking``, the action range and map, I_max, the linear block).
-:class:`CausalTrackingObservation` builds the 8 entries of :class:`mr_env.env.OBS` from what a rig in a
+:class:`CausalTrackingObservation` builds the 8 entries of :class:`mr_env.env_config.OBS` from what a rig in a
 structure has, causally: F* the outer law's demand as given, F*' and F*'' its backward differences, F the
 measured force, e = F* − F, x and ẋ the piston's motion, the previous action.
 """
@@ -16,7 +16,8 @@ import numpy as np
 from gymnasium import spaces
 
 from mr_env import ENV_ID
-from mr_env.env import OBS, OBS_BOUND, ObservationScales, PlantActionMap
+from mr_env.env import PlantActionMap
+from mr_env.env_config import OBS, OBS_BOUND, ObservationScales
 
 
 class ForceTrackingInterface(PlantActionMap):
@@ -42,7 +43,7 @@ class ForceTrackingInterface(PlantActionMap):
 
 
 class CausalTrackingObservation:
-    """The ``mr_env.env.OBS`` observation (8,) float32 from a force demand and the damper's measurements.
+    """The ``mr_env.env_config.OBS`` observation (8,) float32 from a force demand and the damper's measurements.
 
     F*' = (F*_k − F*_{k−1}) / ts and F*'' = (F*_k − 2 F*_{k−1} + F*_{k−2}) / ts²; before the first demand the
     history repeats it (zero derivatives). Entries are scaled by ``interface.obs_scales``, clipped to ±10 and
