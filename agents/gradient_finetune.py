@@ -441,7 +441,7 @@ def main(argv: list[str] | None = None) -> int:
                    help="held-out validation episodes per env of the mix")  # fmt: skip
     p.add_argument("--seed", type=int, default=defaults.seed)
     p.add_argument("--duration", type=float, default=None, help="episode length (s; default the agent's training mix)")
-    p.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
+    p.add_argument("--threads", type=int, default=1, help="torch and BLAS threads (default 1)")
     p.add_argument("--trust-pickle", action="store_true", help="load the source agent's zip (pickle): agents you trust")
     p.add_argument("--no-progress", action="store_true")
     args = p.parse_args(argv)
@@ -465,7 +465,12 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as exc:
         p.error(str(exc))
     command = "python -m agents.gradient_finetune " + " ".join(sys.argv[1:] if argv is None else argv)
-    result = tuner.run(args.out, command, progress=not args.no_progress)
+    from threadpoolctl import threadpool_limits
+
+    # the NumPy actor's matrix products: OpenBLAS threads beside other runs spin on shared cores (22 s a round with
+    # one thread per run, about 3 min with two runs of two threads each on 2 cores)
+    with threadpool_limits(max(int(args.threads), 1), user_api="blas"):
+        result = tuner.run(args.out, command, progress=not args.no_progress)
     for e in result["log"]:
         print(f"round {e['round']:3d}  eta {e['eta']:.3f}  validation RMSE {e['rmse']:.3f} N, return {e['return']:.6f}")
     print(f"best round {result['best_round']}: {args.out}")

@@ -213,8 +213,10 @@ def train(
     cls = algorithm(args.algo)
     if getattr(args, "threads", None):
         import torch
+        from threadpoolctl import threadpool_limits
 
         torch.set_num_threads(args.threads)  # small MLPs: several runs on few cores oversubscribe otherwise
+        threadpool_limits(args.threads, user_api="blas")  # NumPy's products too (the NumPy actor, the pretraining)
     previous: dict[str, Any] = {}
     if args.resume:  # the zip and VecNormalize's statistics are pickles
         refuse_untrusted(

@@ -105,6 +105,48 @@ register_table("evaluate-seeds", "docs/results/evaluate-seeds.json")(_seeds_tabl
 register_table("evaluate-mismatch-seeds", "docs/results/evaluate-mismatch-seeds.json")(_seeds_table)
 
 
+@register_table("evaluate-seeds-paired", "docs/results/evaluate-seeds.json")
+def _seeds_paired(data: dict[str, Any]) -> Rows:
+    """Agents against where each training seed started (``agents.seeds --paired``): the ratio of means per scenario
+    and the geometric mean over the scenarios, with 95 % two-level bootstrap intervals."""
+    paired = data["paired"]
+    names = list(paired)
+    first = paired[names[0]]
+    header = ["scenario", *(f"{n} ÷ its start [95 % interval] ({paired[n]['training_seeds']} × "
+                            f"{paired[n]['evaluation_seeds']} seeds)" for n in names)]  # fmt: skip
+
+    def cell(c: dict[str, Any], key: str = "ratio") -> str:
+        lo, hi = c[f"{key}_interval"] if key == "ratio" else c["geomean_interval"]
+        return f"{c[key] if key == 'ratio' else c['geomean_ratio']:.3f} [{lo:.3f}, {hi:.3f}]"
+
+    rows = [[s, *(cell(paired[n]["scenarios"][s]) for n in names)] for s in first["scenarios"]]
+    rows.append(["geometric mean", *(cell(paired[n], "geomean") for n in names)])
+    return header, rows
+
+
+@register_table("gradient-finetune", "docs/results/gradient_finetune.json", align="lllrrrrr")
+def _gradient_finetune(data: dict[str, Any]) -> Rows:
+    """Fine-tuning along the model's action gradient (``python -m agents.gradient_finetune --report``): each run's
+    recipe and its validation RMSE (N, geometric mean over the held-out episodes) at the start (the clone), at its
+    best round and their ratio; the references on the same episodes below."""
+    header = ["run", "from", "recipe", "clone (N)", "best (N)", "÷ clone", "best round", "wall (min)"]
+    rows = []
+    for r in data["runs"]:
+        s = r["settings"]
+        eta = f"η {s['eta']:g}" + (f" → {s['eta_final']:g}" if s.get("eta_final") else "")
+        recipe = f"{s['normalize']}, {eta}, {s['rounds']} rounds × {s['rows']} episodes per env"
+        best = r["rmse"][r["rounds"].index(r["best_round"])]
+        start = r["rmse"][0]
+        rows.append([r["label"], str(r["init_from"]).rsplit("/", 1)[-1], recipe, _f(start, 2), _f(best, 2),
+                     f"{best / start:.3f}", str(r["best_round"]), f"{r['wall_time_s'] / 60:.1f}"])  # fmt: skip
+    for name, value in data["references"].items():
+        rows.append([f"{name} (reference)", "–", "–", "", _f(value, 2), "", "", ""])
+    return header, rows
+
+
+register_table("gradient-normalize", "docs/results/gradient_normalize.json", align="lllrrrrr")(_gradient_finetune)
+
+
 @register_table("table1", "docs/results/table1.json")
 def _table1(data: dict[str, Any]) -> Rows:
     """Table I: max |e| / RMSE (N) over the metrics window, the paper's beside ours (* = above the paper)."""
