@@ -191,8 +191,9 @@ class Finetuner:
         T = venv.n_steps
         current, error, reward = np.empty((T, rows)), np.empty((T, rows)), np.empty((T, rows))
         start = np.ones(rows, dtype=bool)
+        state = None  # a controller's (the cascade's ESO, the limit's plan) rides in SB3's state
         for k in range(T):
-            action, _ = actor.predict(obs, episode_start=start)
+            action, state = actor.predict(obs, state=state, episode_start=start, deterministic=True)
             start[:] = False
             obs, reward[k], _, _, info = venv.step(action)
             current[k] = info["action_physical"]
