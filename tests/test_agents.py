@@ -323,7 +323,8 @@ def test_shipped_agents_load_by_name_and_describe_their_training(version):
     from mrdamper.evaluate import default_policies
 
     names = shipped_agents(version)
-    groups = {"dagger", "residual-td3"}  # the best pure and the best residual agent, 3 training seeds each
+    # the pure agent (its clone, and the clone fine-tuned on the reward) and the residual one, 3 training seeds each
+    groups = {"dagger", "residual-td3"} | ({"dagger-mg"} if version >= 1 else set())
     recipes = {f"{g}{s}" for g in groups for s in ("", "-s1", "-s2")}
     if version == 0:
         assert recipes <= set(names)
@@ -334,8 +335,13 @@ def test_shipped_agents_load_by_name_and_describe_their_training(version):
     for name in names:
         meta = json.loads((shipped_folder(name, version) / "agent.json").read_text())
         assert trained_env_id(meta) == mr_env.env_id(version)
-        trained = meta["timesteps"] > 0 or meta["pretraining"]["log"]  # RL steps, or DAgger rounds only
-        assert meta["command"].startswith("mrdamper train") and trained and meta["wall_time_s"] > 0
+        if "gradient_finetune" in meta:  # a trained agent fine-tuned on the reward, by its own command
+            assert meta["command"].startswith("python -m agents.gradient_finetune --init-from")
+            assert len(meta["gradient_finetune"]["log"]) == meta["gradient_finetune"]["rounds"] + 1
+        else:
+            trained = meta["timesteps"] > 0 or meta["pretraining"]["log"]  # RL steps, or DAgger rounds only
+            assert meta["command"].startswith("mrdamper train") and trained
+        assert meta["wall_time_s"] > 0
         assert meta["history_rate"] == "env" and meta["action_repeat"] in (1, 10)
         assert meta["wall_time_s"] <= 1800  # each shipped agent trains in 30 min on this 2-core CPU
         assert {"stable_baselines3", "torch"} <= set(meta["versions"])
