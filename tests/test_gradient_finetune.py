@@ -15,10 +15,11 @@ import pytest
 import mr_env
 from agents.action_gradient import ModelJacobian
 from agents.actor import read_actor_layers
-from agents.gradient_finetune import Finetuner, GradientConfig, TorchActor, main
+from agents.gradient_finetune import VALIDATION_SEED, Finetuner, GradientConfig, TorchActor, main
 from agents.policy import AgentPolicy
 from agents.shipped import shipped_folder
-from mr_env.rollout import run_policy
+from controllers.registry import make_policy
+from mr_env.rollout import episode_metrics, run_policy
 
 pytest.importorskip("torch")
 
@@ -129,4 +130,10 @@ def test_one_round_runs_end_to_end_and_reports(tmp_path, capsys):
     main(["--report", f"one round={out}", "--json", str(tmp_path / "curves.json")])
     data = json.loads((tmp_path / "curves.json").read_text())
     assert data["runs"][0]["rounds"] == [0, 1] and set(data["references"]) == {"cascade", "pid", "oracle"}
-    assert data["references"]["cascade"] < data["references"]["pid"]  # (the limit: a replay on the rig rows)
+    # the cascade's line is the cascade run as mrdamper evaluate runs it (its ESO state threaded through predict)
+    logs = []
+    for j, kwargs in enumerate(data["validation"]["env_kwargs"]):
+        venv = gym.make_vec(mr_env.ENV_ID, num_envs=1, **{**kwargs, "duration": 0.12})
+        episode = run_policy(venv, make_policy("cascade", venv), seed=VALIDATION_SEED + j)
+        logs.append(np.log(episode_metrics(episode, 0.1, venv.current_max)[0]["rmse"]))
+    assert data["references"]["cascade"] == pytest.approx(float(np.exp(np.mean(logs))), rel=0.05)

@@ -278,9 +278,14 @@ def test_rng_states_round_trip():
 
 
 def test_graceful_stop_takes_the_first_signal_and_not_the_second():
-    with ck.GracefulStop() as stop:
-        signal.raise_signal(signal.SIGINT)
-        assert stop.signum == signal.SIGINT
-        with pytest.raises(KeyboardInterrupt):
-            signal.raise_signal(signal.SIGINT)  # the second one acts at once
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    # a process with Python's own SIGINT handler (a shell's background job starts with SIGINT ignored)
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        with ck.GracefulStop() as stop:
+            signal.raise_signal(signal.SIGINT)
+            assert stop.signum == signal.SIGINT
+            with pytest.raises(KeyboardInterrupt):
+                signal.raise_signal(signal.SIGINT)  # the second one acts at once
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    finally:
+        signal.signal(signal.SIGINT, previous)
