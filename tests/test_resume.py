@@ -111,7 +111,9 @@ def test_sigkill_mid_run_then_resume(algo: str, tmp_path: Path):
     with ThreadPoolExecutor(2) as pool:  # the uninterrupted runs beside it
         runs = [pool.submit(_run, _argv(tmp_path, algo, seed, tmp_path / f"seed{seed}")) for seed in range(3)]
         _wait_for(lambda: target in _complete_steps(killed), proc, f"a checkpoint at {target} steps")
-        time.sleep(rng.uniform(0.0, 1.5))
+        # a random point within the next interval: the two intervals left take PPO about a second here (with one
+        # BLAS thread per run), so a longer wait can find the run already ended
+        time.sleep(rng.uniform(0.0, 0.25))
         proc.kill()  # SIGKILL
         proc.communicate(timeout=60)
         at_kill = _complete_steps(killed)
