@@ -59,7 +59,8 @@ def _shipped_builder(name: str) -> Any:
 
 
 # every shipped agent is a policy by name, run in the version of the env it is given; those trained on the newest
-# version are in the default set where SB3 and torch can be imported
+# version are in the default set where SB3 and torch can be imported (but those whose agent.json says
+# "default_set": false: mrdamper evaluate --policies NAME runs them)
 _newest = shipped_agents()
 for _name in sorted({n for v in ENV_VERSIONS for n in shipped_agents(v)}):
     _folder = shipped_folder(_name, ENV_VERSION if _name in _newest else next(
@@ -70,7 +71,8 @@ for _name in sorted({n for v in ENV_VERSIONS for n in shipped_agents(v)}):
         _name,
         _shipped_builder(_name),
         family="agents",
-        default=rl_available() and _name in _newest,
+        # a family's further training seeds may opt out (agent.json "default_set": false): the main job's time
+        default=rl_available() and _name in _newest and _meta(_folder).get("default_set", True),
         description="shipped" if _name in _newest else f"shipped for {trained_env_id(_meta(_folder))} only",
         cost=agent_cost(_folder),
         pool=None if _base == "none" else _base,  # its residual base pools with that controller

@@ -330,7 +330,10 @@ def test_shipped_agents_load_by_name_and_describe_their_training(version):
         assert recipes <= set(names)
     else:  # the newest version's agents are the same recipes retrained, and they make the default set
         assert names and set(names) <= recipes
-        assert set(names) == {p for p in default_policies() if p in recipes}
+        metas = {n: json.loads((shipped_folder(n) / "agent.json").read_text()) for n in names}
+        opted_out = {n for n, m in metas.items() if m.get("default_set") is False}
+        assert opted_out <= {"dagger-mg-s1", "dagger-mg-s2"}  # the main job's time: the newest family's first seed
+        assert set(names) - opted_out == {p for p in default_policies() if p in recipes}
     env = gym.make(mr_env.env_id(version), duration=0.005)
     for name in names:
         meta = json.loads((shipped_folder(name, version) / "agent.json").read_text())
