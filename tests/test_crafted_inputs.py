@@ -278,10 +278,12 @@ def test_evaluate_with_its_defaults_loads_no_pickle(tmp_path):
     """The default set (every shipped agent among it) evaluates without unpickling anything or importing torch
     or SB3 (the next test is its control: the probe sees both)."""
     from agents.shipped import shipped_agents
+    from mrdamper.scenarios import default_policies
 
     found = _probe([*EVALUATE, "--out", str(tmp_path / "default")], tmp_path)
     assert found["rc"] == 0 and found["pickle"] == [] and found["imported"] == []
-    assert shipped_agents() and all(f"\n{name} " in found["stdout"] for name in shipped_agents())  # they ran
+    in_default = [name for name in shipped_agents() if name in default_policies()]  # (some opt out: default_set)
+    assert in_default and all(f"\n{name} " in found["stdout"] for name in in_default)  # they ran
 
 
 def test_the_pickle_probe_sees_a_trusted_load(tmp_path):
