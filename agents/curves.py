@@ -64,9 +64,18 @@ def curve_record(folder: str) -> dict[str, Any]:
         "settings": {
             "policy": hp.get("policy"), "reward": meta.get("reward", {}).get("kind"), "gamma": meta.get("gamma"),
             "td3bc_alpha": pre.get("td3bc_alpha"), "bc_anneal": pre.get("bc_anneal"),
-            "critic_warmup": pre.get("critic_warmup"),
+            "critic_warmup": pre.get("critic_warmup"), "learning_rate": hp.get("learning_rate"),
+            "kl_coef": _policy_kwargs(hp).get("kl_coef"),
         },
     }  # fmt: skip
+
+
+def _policy_kwargs(hp: dict[str, Any]) -> dict[str, Any]:
+    """The run's ``policy_kwargs`` as a dict (``agent.json`` keeps the YAML's string or a dict's repr)."""
+    from agents.hyperparameters import parse_setting
+
+    value = parse_setting(hp.get("policy_kwargs") or "{}", "policy_kwargs")
+    return value if isinstance(value, dict) else {}
 
 
 def reference_rmse(folders: list[Path], names: list[str], seeds: int = 2) -> dict[str, float]:

@@ -30,6 +30,7 @@ from typing import Any
 
 import numpy as np
 
+from agents.ppo_kl import kl_policy_class
 from agents.pretrain import Demonstrations, Normalizer, actor_parameters, bc_loss
 
 #: the time constant (s) of the exploration noise the recipes use: the coil's current lag
@@ -179,9 +180,10 @@ def layer_norm_critic_policy_class() -> type:
 
 
 def init_actor(model: Any, folder: Any) -> Normalizer:
-    """Start ``model``'s actor (TD3's, and its target) as the agent in ``folder``: the layers of its
-    ``actor.npz``, read without pickle. Returns the agent's observation statistics (the network was fitted to
-    them). A ``ValueError`` where the folder has no such file or its layers do not fit the model's actor."""
+    """Start ``model``'s actor (TD3's, and its target; or the mean network of PPO's KLActorCriticPolicy) as the
+    agent in ``folder``: the layers of its ``actor.npz``, read without pickle. Returns the agent's observation
+    statistics (the network was fitted to them). A ``ValueError`` where the folder has no such file or its layers
+    do not fit the model's actor."""
     import torch
     from torch import nn
 
@@ -190,8 +192,14 @@ def init_actor(model: Any, folder: Any) -> Normalizer:
 
     found = read_actor_layers(folder)
     mu = getattr(getattr(model, "actor", None), "mu", None)
+    policy = getattr(model, "policy", None)
+    if hasattr(policy, "set_reference"):  # PPO's KLActorCriticPolicy (agents.ppo_kl): a TD3 actor's layers
+        mu = nn.Sequential(*policy.mlp_extractor.policy_net, *policy.action_net)
     if not isinstance(mu, nn.Sequential):
-        raise ValueError(f"--init-from: only a TD3 actor starts from an agent folder, not {type(model).__name__}'s")
+        raise ValueError(
+            f"--init-from: only a TD3 actor or PPO's KLActorCriticPolicy (agents/hyperparams/ppo-kl.yml) starts from "
+            f"an agent folder, not {type(model).__name__}'s {type(policy).__name__}"
+        )
     if found is None or found[2] is None:
         raise ValueError(f"--init-from: {folder} has no {ACTOR_FILE} with observation statistics to start from")
     steps, _, stats, clip_obs, epsilon = found
@@ -209,7 +217,8 @@ def init_actor(model: Any, folder: Any) -> Normalizer:
             if kind == "linear":
                 m.weight.copy_(torch.as_tensor(params[0].T))
                 m.bias.copy_(torch.as_tensor(params[1]))
-    model.actor_target.load_state_dict(model.actor.state_dict())
+    if hasattr(model, "actor_target"):
+        model.actor_target.load_state_dict(model.actor.state_dict())
     return Normalizer(stats.mean, stats.var, clip_obs, epsilon)
 
 
@@ -277,6 +286,7 @@ def advantage_critic_policy_class() -> type:
 POLICIES = {
     "LayerNormCriticPolicy": layer_norm_critic_policy_class,
     "AdvantageCriticPolicy": advantage_critic_policy_class,
+    "KLActorCriticPolicy": kl_policy_class,
 }
 
 

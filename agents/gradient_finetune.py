@@ -494,23 +494,29 @@ def main(argv: list[str] | None = None) -> int:
             args.normalize, args.validation_rows, args.seed, args.duration,
             None if args.env_kwargs is None else _as_mix(args.env_kwargs),
         )  # fmt: skip
-        import torch
-
-        torch.set_num_threads(max(int(args.threads), 1))
         tuner = Finetuner(_source(args.init_from), config, trust=args.trust_pickle)
     except ValueError as exc:
         p.error(str(exc))
     command = "python -m agents.gradient_finetune " + " ".join(sys.argv[1:] if argv is None else argv)
-    from threadpoolctl import threadpool_limits
-
-    # the NumPy actor's matrix products: OpenBLAS threads beside other runs spin on shared cores (22 s a round with
-    # one thread per run, about 3 min with two runs of two threads each on 2 cores)
-    with threadpool_limits(max(int(args.threads), 1), user_api="blas"):
-        result = tuner.run(args.out, command, progress=not args.no_progress)
+    result = run_finetuner(tuner, args.out, command, threads=args.threads, progress=not args.no_progress)
     for e in result["log"]:
         print(f"round {e['round']:3d}  eta {e['eta']:.3f}  validation RMSE {e['rmse']:.3f} N, return {e['return']:.6f}")
     print(f"best round {result['best_round']}: {args.out}")
     return 0
+
+
+def run_finetuner(tuner: Finetuner, out: str | Path, command: str, threads: int = 1, progress: bool = True
+                  ) -> dict[str, Any]:  # fmt: skip
+    """``tuner.run`` with ``threads`` torch and BLAS threads (``mrdamper train``'s recipe chains it after the
+    clone); returns its log."""
+    import torch
+    from threadpoolctl import threadpool_limits
+
+    torch.set_num_threads(max(int(threads), 1))
+    # the NumPy actor's matrix products: OpenBLAS threads beside other runs spin on shared cores (22 s a round with
+    # one thread per run, about 3 min with two runs of two threads each on 2 cores)
+    with threadpool_limits(max(int(threads), 1), user_api="blas"):
+        return tuner.run(out, command, progress=progress)
 
 
 if __name__ == "__main__":

@@ -47,6 +47,26 @@ def load_hyperparams(algo: str, config: Path | None = None) -> dict[str, Any]:
     return dict(data[key])
 
 
+def parse_override(text: str) -> tuple[str, Any]:
+    """``KEY:VALUE`` (rl-zoo3's ``--hyperparams``) as (key, value), the value read as YAML (``3e-4``, ``true``,
+    ``"dict(net_arch=[64])"``); a ``ValueError`` that says the form otherwise."""
+    import yaml
+
+    key, sep, raw = str(text).partition(":")
+    if not sep or not key.strip() or not raw.strip():
+        raise ValueError(f"a hyperparameter override is KEY:VALUE (e.g. learning_rate:3e-4), got {text!r}")
+    try:
+        value = yaml.safe_load(raw)
+    except yaml.YAMLError as exc:
+        raise ValueError(f"cannot read the value of {text!r} as YAML: {exc}") from None
+    if isinstance(value, str):  # YAML 1.1 reads 3e-4 as a string: a number where it is one
+        try:
+            value = float(value)
+        except ValueError:
+            pass
+    return key.strip(), value
+
+
 #: the ``nn.<Name>`` values a hyperparameter string may name: torch's activation modules
 ACTIVATIONS = (
     "ReLU", "Tanh", "ELU", "LeakyReLU", "SELU", "CELU", "GELU", "SiLU", "Mish", "Sigmoid", "Softplus",

@@ -197,6 +197,13 @@ def _versions() -> dict[str, str]:
     }
 
 
+def command_line(args: argparse.Namespace) -> str:
+    """The ``mrdamper train`` command line that made ``args`` (what ``agent.json`` records), credentials masked."""
+    argv = getattr(args, "_argv", None) or sys.argv[1:]
+    command = "mrdamper " + " ".join(shlex.quote(a) for a in argv) if argv[:1] == ["train"] else "mrdamper train"
+    return mask_credentials(command)  # agent.json never holds a password
+
+
 def train(
     args: argparse.Namespace,
     overrides: dict[str, Any] | None = None,
@@ -281,6 +288,12 @@ def train(
     env_kwargs: Any = [training_env_kwargs(**c) for c in mix] if mix else training_env_kwargs(**args.env_kwargs)
     first = env_kwargs[0] if mix else env_kwargs  # the periodic evaluation runs on its plant
     hp = {**load_hyperparams(args.algo, args.config), **(overrides or {})}
+    if getattr(args, "kl_coef", None) is not None:  # PPO's KL term to the clone (agents.ppo_kl), in the record too
+        if hp.get("policy") != "KLActorCriticPolicy":
+            raise ValueError(
+                "--kl-coef weighs KLActorCriticPolicy's KL term: use --config agents/hyperparams/ppo-kl.yml"
+            )
+        hp["policy_kwargs"] = {**parse_setting(hp.get("policy_kwargs", {}), "policy_kwargs"), "kl_coef": args.kl_coef}
     ours, algo_kwargs = split_hyperparams(cls, hp, args.action_repeat * float(first.get("ts", 1e-4)))
     history = args.history if getattr(args, "history", None) is not None else int(ours.get("frame_stack", 1))
     n_envs = args.n_envs or int(ours.get("n_envs", 8))
@@ -396,7 +409,9 @@ def train(
         # the network was fitted to the demonstrations' statistics: keep them (and no running reward scale)
         env.obs_rms.mean, env.obs_rms.var, env.obs_rms.count = norm.mean, norm.var, float(len(demos))
         env.training = False
-        if hasattr(model.replay_buffer, "set_demonstrations"):
+        if hasattr(model.policy, "set_reference"):  # PPO's KL term to the clone (agents.ppo_kl)
+            model.policy.set_reference(float(model.ent_coef))
+        if hasattr(getattr(model, "replay_buffer", None), "set_demonstrations"):
             model.replay_buffer.set_demonstrations(demos, args.demo_ratio)
         if hasattr(model, "set_demonstrations"):  # TD3+BC: the BC term inside the actor loss
             model.set_demonstrations(
@@ -413,9 +428,7 @@ def train(
                 args.critic_pretrain_steps, progress=args.progress, target=args.critic_pretrain_target
             )
         pretrain_time = time.time() - tic
-    argv = getattr(args, "_argv", None) or sys.argv[1:]
-    command = "mrdamper " + " ".join(shlex.quote(a) for a in argv) if argv[:1] == ["train"] else "mrdamper train"
-    command = mask_credentials(command)  # agent.json never holds a password
+    command = command_line(args)
     meta = {
         "algo": args.algo,
         "evaluation_env_kwargs": eval_kwargs,

@@ -1,51 +1,63 @@
 """The ``mrdamper train`` command line: its options, their checks and the default recipe.
 
     mrdamper train --out runs/mine                                   # the default recipe (RECIPE)
+    mrdamper train --gradient-rounds 0 --out runs/clone              # the recipe's clone alone (no RL)
     mrdamper train --algo sac --timesteps 200000 --out runs/sac      # an algorithm of one's own choice
 
 The training itself is :func:`agents.train.train`; this module turns a command line into its settings:
 :func:`add_arguments` (``mrdamper train``'s options; :func:`add_training_arguments` the ones ``mrdamper sweep``
 shares), :func:`resolve_defaults` (without ``--algo``, :data:`RECIPE`) and :func:`check_training_arguments` (a
-clear error for each setting out of range).
+clear error for each setting out of range). With ``--gradient-rounds N`` (the recipe's: 12) the trained agent goes to
+``OUT/clone`` and :mod:`agents.gradient_finetune` then trains it N rounds on the reward into ``OUT``: one command for
+the whole recipe.
 """
 
 from __future__ import annotations
 
 import argparse
+import copy
 import math
+import warnings
 from pathlib import Path
 from typing import Any
 
 from agents.envs import parse_env_kwargs
-from agents.folders import ALGORITHMS, MODEL_FILE, STATS_FILE
-from agents.hyperparameters import HYPERPARAMS
+from agents.folders import ALGORITHMS, MODEL_FILE, STATS_FILE, PickleTrustWarning
+from agents.hyperparameters import HYPERPARAMS, parse_override
 from agents.pretrain import EXPERTS
 from agents.preview import parse_offsets
 from agents.residual import DEFAULT_RESIDUAL_SCALE, RESIDUAL_BASES
 from agents.reward import REWARD_KINDS
-from agents.train import train
+from agents.train import command_line, train
 from mr_env.observation import ENCODINGS
 
 #: what ``mrdamper train`` trains without ``--algo`` (and without ``--residual``): the best pure-agent recipe measured
-#: on v1 (docs/rl.md, "The shipped agents": behaviour cloning + 5 DAgger rounds on the cascade, 16 samples of
-#: history at 10 kHz, both plants, reachable and the paper's references); each setting given on the command line
-#: replaces its value here
+#: on v1 (docs/rl.md: the shipped ``dagger-mg``'s; behaviour cloning + 5 DAgger rounds on the cascade, 16 samples of
+#: history at 10 kHz, both plants, reachable and the paper's references, then 12 rounds on the reward along the
+#: identified model's action gradient); each setting given on the command line replaces its value here
 RECIPE: dict[str, Any] = {
     "algo": "td3", "config": HYPERPARAMS / "td3-bc.yml", "pretrain": "cascade", "pretrain_iterations": 5,
     "pretrain_epochs": 3, "action_repeat": 1, "history": 16, "history_encoding": "diff", "timesteps": 0,
-    "env_kwargs": "coverage",
+    "env_kwargs": "coverage", "gradient_rounds": 12,
 }  # fmt: skip
 #: the same settings' defaults with ``--algo`` (a run of one's own: nothing added)
 PLAIN_DEFAULTS: dict[str, Any] = {
     "pretrain": "none", "pretrain_iterations": 4, "pretrain_epochs": 2, "action_repeat": 5, "history_encoding": "raw",
-    "env_kwargs": {},
+    "env_kwargs": {}, "gradient_rounds": 0,
 }  # fmt: skip
+#: the step schedule and rollouts of ``--gradient-rounds`` (the shipped ``dagger-mg``'s and ``preview``'s:
+#: :class:`agents.gradient_finetune.GradientConfig`'s fields)
+GRADIENT_RECIPE: dict[str, Any] = {"eta": 0.05, "eta_final": 0.02, "rows": 16}
+#: where ``--gradient-rounds`` leaves the agent it starts from, inside ``--out``
+CLONE_FOLDER = "clone"
 
 
 def resolve_defaults(args: argparse.Namespace) -> argparse.Namespace:
     """Fill the settings the command line left out (None): :data:`RECIPE`'s without ``--algo`` (TD3, with a
     residual base the plain defaults), else :data:`PLAIN_DEFAULTS`. Returns ``args``, changed in place."""
     recipe = getattr(args, "algo", None) is None and getattr(args, "residual", "none") == "none"
+    if getattr(args, "resume", False) and getattr(args, "gradient_rounds", None) is None:
+        args.gradient_rounds = 0  # a resumed run continues its own training; fine-tune it on its own afterwards
     if getattr(args, "algo", None) is None:
         args.algo = "td3"
     for name, value in (RECIPE if recipe else PLAIN_DEFAULTS).items():
@@ -63,9 +75,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         type=str.lower,
         choices=ALGORITHMS,
         help="the algorithm; without it, the default recipe (agents.train_cli.RECIPE: TD3 cloned from the cascade "
-        "with DAgger, 16 samples of history at 10 kHz, both plants; 9.5–17 min on 2 cores)",
+        "with DAgger, 16 samples of history at 10 kHz, both plants, then 12 rounds on the reward along the model's "
+        "action gradient; 14–25 min on 2 cores)",
     )
     parser.add_argument("--config", type=Path, help="rl-zoo3 hyperparameter YAML (default agents/hyperparams/ALGO.yml)")
+    parser.add_argument(
+        "--hyperparams",
+        nargs="+",
+        type=_override,
+        default=[],
+        metavar="KEY:VALUE",
+        help="replace the YAML's entries, as rl-zoo3's --hyperparams (e.g. learning_rate:3e-4 n_epochs:10; values "
+        "read as YAML; agent.json records them)",
+    )
     parser.add_argument("--out", type=Path, required=True, help="output folder")
     parser.add_argument(
         "--resume",
@@ -77,6 +99,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--trust-pickle",
         action="store_true",
         help=f"let --resume load {MODEL_FILE} and {STATS_FILE} (pickle: runs the code they carry; for runs you trust)",
+    )
+    parser.add_argument(
+        "--gradient-rounds",
+        type=int,
+        help="then train the agent this many rounds on the reward along the identified model's action gradient "
+        f"(agents.gradient_finetune: η {GRADIENT_RECIPE['eta']} → {GRADIENT_RECIPE['eta_final']}, "
+        f"{GRADIENT_RECIPE['rows']} episodes per configuration; pure or residual TD3 agents); the agent trained "
+        f"first stays in OUT/{CLONE_FOLDER}, the fine-tuned one (its best round) is OUT (default 0; the default "
+        "recipe's: 12; 4.5–7.7 min on 2 cores)",
     )
     add_training_arguments(parser)
 
@@ -152,6 +183,12 @@ def add_training_arguments(parser: argparse.ArgumentParser) -> None:
         "--td3bc-alpha", type=float, default=2.5, help="TD3+BC's α: the Q term's weight against the BC term's"
     )
     parser.add_argument(
+        "--kl-coef",
+        type=float,
+        help="PPO with policy KLActorCriticPolicy (agents/hyperparams/ppo-kl.yml): the weight of its KL term to the "
+        "clone (default: the YAML's policy_kwargs)",
+    )
+    parser.add_argument(
         "--demo-ratio",
         type=float,
         default=0.5,
@@ -197,6 +234,13 @@ def add_training_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-progress", dest="progress", action="store_false", help="no progress bar")
 
 
+def _override(text: str) -> tuple[str, Any]:
+    try:
+        return parse_override(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
 def _offsets(text: str) -> list[int]:
     try:
         return parse_offsets(text)
@@ -221,6 +265,9 @@ def check_training_arguments(args: argparse.Namespace) -> None:
         raise SystemExit("--bc-weight must be a finite number >= 0")
     if args.horizon is not None and not args.horizon > 0:
         raise SystemExit("--horizon must be a positive number of seconds")
+    kl = getattr(args, "kl_coef", None)
+    if kl is not None and not (math.isfinite(kl) and kl >= 0):
+        raise SystemExit(f"--kl-coef must be a finite number >= 0, got {kl}")
     if not 0.0 <= args.demo_ratio <= 1.0:
         raise SystemExit(f"--demo-ratio must lie in [0, 1], got {args.demo_ratio}")
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
@@ -229,13 +276,41 @@ def check_training_arguments(args: argparse.Namespace) -> None:
         raise SystemExit("--init-from needs --pretrain EXPERT (its demonstrations seed the learner), not --resume")
     if args.critic_pretrain_steps and args.pretrain == "none":
         raise SystemExit("--critic-pretrain-steps needs --pretrain: the critic pretrains on its demonstrations")
+    rounds = getattr(args, "gradient_rounds", 0) or 0
+    if rounds < 0:
+        raise SystemExit(f"--gradient-rounds must be at least 0, got {rounds}")
+    if rounds and args.algo != "td3":
+        raise SystemExit(f"--gradient-rounds fine-tunes a TD3 actor (--algo td3), not {args.algo}'s")
+    if rounds and getattr(args, "resume", False):
+        raise SystemExit("--gradient-rounds does not go with --resume: resume the run, then fine-tune it with "
+                         "python -m agents.gradient_finetune --init-from OUT")  # fmt: skip
 
 
 def run(args: argparse.Namespace) -> int:
     resolve_defaults(args)
     check_training_arguments(args)
     try:
-        train(args)
+        if args.gradient_rounds:
+            train_then_finetune(args)
+        else:
+            train(args, overrides=dict(args.hyperparams))
     except ValueError as exc:
         raise SystemExit(f"mrdamper train: {exc}") from None
     return 0
+
+
+def train_then_finetune(args: argparse.Namespace) -> Path:
+    """Train the agent ``args`` describe into ``OUT/clone``, then ``args.gradient_rounds`` rounds of
+    :mod:`agents.gradient_finetune` from it into ``OUT`` (the same seed and threads); returns ``OUT``."""
+    from agents.gradient_finetune import Finetuner, GradientConfig, run_finetuner
+
+    out = Path(args.out)
+    first = copy.copy(args)
+    first.out = out / CLONE_FOLDER
+    train(first, overrides=dict(args.hyperparams))
+    config = GradientConfig(rounds=args.gradient_rounds, seed=args.seed, **GRADIENT_RECIPE)
+    with warnings.catch_warnings():  # its pickle is the run this command has just written
+        warnings.simplefilter("ignore", PickleTrustWarning)
+        tuner = Finetuner(first.out, config, trust=True)
+        run_finetuner(tuner, out, command_line(args), threads=args.threads or 1, progress=args.progress)
+    return out

@@ -111,6 +111,7 @@ register_table("evaluate-mismatch-gradient", "docs/results/evaluate-mismatch-gra
 register_table("preview-seeds", "docs/results/preview-seeds.json")(_seeds_table)
 
 
+@register_table("ppo-kl-paired", "docs/results/ppo_kl_seeds.json")
 @register_table("evaluate-seeds-paired", "docs/results/evaluate-seeds.json")
 def _seeds_paired(data: dict[str, Any]) -> Rows:
     """Agents against where each training seed started (``agents.seeds --paired``): the ratio of means per scenario
@@ -712,6 +713,20 @@ def _finetune_runs(data: dict[str, Any]) -> Rows:
         at = dict(zip(r["timesteps"], r["rmse"], strict=True))
         rows.append([r["label"], settings(r), *(_f(at[t]) if t in at else "" for t in steps)])
     return ["run", "settings", *(f"{t // 1000} k" for t in steps)], rows
+
+
+@register_table("ppo-kl-runs", "docs/results/ppo_kl.json")
+def _ppo_kl_runs(data: dict[str, Any]) -> Rows:
+    """PPO runs with a KL term to the clone (``python -m agents.curves LABEL=FOLDER ... --json``): their KL weight
+    and learning rate, and the periodic evaluation's RMSE (N) at the start, its best and at the end."""
+    rows = []
+    for r in data["runs"]:
+        s, rmse = r["settings"], r["rmse"]
+        best = min(range(len(rmse)), key=rmse.__getitem__)
+        kl = "–" if s.get("kl_coef") is None else f"{s['kl_coef']:g}"
+        rows.append([r["label"], kl, f"{s.get('learning_rate') or 0:g}", f"{r['timesteps'][-1] / 1e6:g} M",
+                     _f(rmse[0]), f"{_f(rmse[best])} ({r['timesteps'][best] / 1e6:g} M)", _f(rmse[-1])])  # fmt: skip
+    return ["run", "KL weight", "learning rate", "steps", "start (N)", "best (N) (at)", "end (N)"], rows
 
 
 @register_table("critic-gradient", "docs/results/critic_gradient.json", align="lrrrrr")

@@ -303,11 +303,22 @@ def test_train_without_algo_trains_the_default_recipe(tmp_path):
     from agents.train_cli import RECIPE
 
     out = tmp_path / "recipe"
-    argv = ["train", "--out", str(out), "--n-envs", "4", "--duration", "0.01", "--pretrain-samples", "200",
+    argv = ["train", "--out", str(out), "--n-envs", "4", "--duration", "0.12", "--pretrain-samples", "200",
             "--pretrain-iterations", "0", "--pretrain-epochs", "1", "--eval-freq", "256", "--eval-seeds", "1",
-            "--threads", "1", "--no-progress"]  # fmt: skip
+            "--threads", "1", "--no-progress", "--gradient-rounds", "1"]  # fmt: skip
     assert main(argv) == 0
+    # the clone in OUT/clone, then the recipe's gradient fine-tuning from it into OUT
+    clone = json.loads((out / "clone" / "agent.json").read_text())
+    assert clone["timesteps"] == 0 and "gradient_finetune" not in clone
     meta = json.loads((out / "agent.json").read_text())
+    tuned = meta["gradient_finetune"]
+    assert meta["init_from"] == str(out / "clone") and meta["command"] == "mrdamper " + " ".join(argv)
+    assert tuned["rounds"] == 1 and len(tuned["log"]) == 2 and tuned["seed"] == 0
+    assert (tuned["eta"], tuned["eta_final"], tuned["rows"]) == (0.05, 0.02, 16)  # the shipped dagger-mg's
+    assert all(np.isfinite(e["rmse"]) for e in tuned["log"])
+    assert meta["wall_time_s"] >= clone["wall_time_s"]  # the clone's training counted in
+    changed = not np.array_equal(np.load(out / "actor.npz")["w0"], np.load(out / "clone" / "actor.npz")["w0"])
+    assert changed == (tuned["best_round"] > 0)  # OUT holds the best round's actor (round 0: the clone's)
     assert meta["algo"] == RECIPE["algo"] == "td3" and meta["timesteps"] == 0
     assert (meta["history"], meta["history_encoding"], meta["action_repeat"]) == (16, "diff", 1)
     assert meta["pretraining"]["expert"] == "cascade" and meta["pretraining"]["iterations"] == 0
@@ -323,3 +334,31 @@ def test_train_without_algo_trains_the_default_recipe(tmp_path):
     meta = json.loads((plain / "agent.json").read_text())
     assert (meta["history"], meta["history_encoding"], meta["action_repeat"]) == (1, "raw", 5)
     assert "pretraining" not in meta
+
+
+def test_gradient_rounds_default_and_errors(tmp_path):
+    """The recipe fine-tunes 12 rounds; a run of one's own, or a resumed one, none unless asked; the option's
+    misuses are clear errors."""
+    import argparse
+
+    from agents.train_cli import add_arguments, check_training_arguments, resolve_defaults
+
+    parser = argparse.ArgumentParser()
+    add_arguments(parser)
+
+    def settings(*argv: str) -> argparse.Namespace:
+        args = resolve_defaults(parser.parse_args(["--out", str(tmp_path / "x"), *argv]))
+        check_training_arguments(args)
+        return args
+
+    assert settings().gradient_rounds == 12
+    assert settings("--algo", "td3").gradient_rounds == 0
+    assert settings("--resume").gradient_rounds == 0
+    assert settings("--algo", "td3", "--gradient-rounds", "3").gradient_rounds == 3
+    for argv, message in [
+        (("--gradient-rounds", "-1"), "--gradient-rounds must be at least 0"),
+        (("--algo", "sac", "--gradient-rounds", "2"), "fine-tunes a TD3 actor"),
+        (("--resume", "--gradient-rounds", "2"), "does not go with --resume"),
+    ]:
+        with pytest.raises(SystemExit, match=message):
+            settings(*argv)

@@ -205,9 +205,9 @@ def test_the_recipe_is_one_command(capsys, tmp_path):
     from agents.preview_recipe import main as recipe
 
     assert recipe(["--seed", "3", "--out", str(tmp_path / "p"), "--dry-run"]) == 0
-    train, tune = capsys.readouterr().out.splitlines()
+    (train,) = capsys.readouterr().out.splitlines()
     assert train.startswith("mrdamper train --algo td3") and "--pretrain mpc" in train and "--seed 3" in train
-    assert f"--out {tmp_path / 'p'}-clone" in train and f"--init-from {tmp_path / 'p'}-clone" in tune
+    assert f"--out {tmp_path / 'p'}" in train and "--gradient-rounds 12" in train  # the clone: OUT/clone
     with pytest.raises(SystemExit):
         recipe(["--seed", "-1", "--out", str(tmp_path / "p"), "--dry-run"])
     assert "--seed must be a whole number >= 0" in capsys.readouterr().err
