@@ -162,6 +162,7 @@ def preview_agents_table(data: dict[str, Any]) -> Rows:
 register_table("preview-agents", "docs/results/preview_agents.json")(preview_agents_table)
 register_table("preview-agents-seeds", "docs/results/preview_agents_seeds.json")(preview_agents_table)
 register_table("preview-agents-s2", "docs/results/preview_agents_s2.json")(preview_agents_table)
+register_table("preview-agents-s2b", "docs/results/preview_agents_s2b.json")(preview_agents_table)
 
 
 @register_table("preview-training", "docs/results/preview_agents.json", align="llr")
