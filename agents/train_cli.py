@@ -76,7 +76,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         choices=ALGORITHMS,
         help="the algorithm; without it, the default recipe (agents.train_cli.RECIPE: TD3 cloned from the cascade "
         "with DAgger, 16 samples of history at 10 kHz, both plants, then 12 rounds on the reward along the model's "
-        "action gradient; 14–25 min on 2 cores)",
+        "action gradient; 10–25 min on 2 cores)",
     )
     parser.add_argument("--config", type=Path, help="rl-zoo3 hyperparameter YAML (default agents/hyperparams/ALGO.yml)")
     parser.add_argument(
