@@ -111,6 +111,7 @@ register_table("evaluate-mismatch-gradient", "docs/results/evaluate-mismatch-gra
 register_table("preview-seeds", "docs/results/preview-seeds.json")(_seeds_table)
 
 
+@register_table("gradient-rows64-paired", "docs/results/gradient_rows64_seeds.json")
 @register_table("gradient-variants-paired", "docs/results/gradient_variants_seeds.json")
 @register_table("ppo-kl-paired", "docs/results/ppo_kl_seeds.json")
 @register_table("evaluate-seeds-paired", "docs/results/evaluate-seeds.json")
