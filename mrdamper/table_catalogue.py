@@ -395,6 +395,17 @@ def _rl_throughput(data: dict[str, Any]) -> Rows:
     return [*header, "goal"], rows
 
 
+@register_table("reproduce", "docs/results/reproduce.json", align="lrrrl")
+def _reproduce(data: dict[str, Any]) -> Rows:
+    """``benchmarks/reproduce.py``: a ``mrdamper evaluate`` run against another, per policy: the rows equal to the
+    bit and the largest relative RMSE difference (with the row's two figures)."""
+    rows = []
+    for name, p in data["policies"].items():
+        where = "" if p["at"] is None else f"{p['at']}: {p['reference_rmse']:.3f} → {p['other_rmse']:.3f} N"
+        rows.append([name, str(p["rows"]), str(p["identical"]), f"{p['max_relative']:.2g}", where])
+    return ["policy", "rows", "equal to the bit", "largest relative difference", "where"], rows
+
+
 @register_table("evaluate-speed", "docs/results/evaluate_speed.json", align="lrrrl")
 def _evaluate_speed(data: dict[str, Any]) -> Rows:
     """``mrdamper evaluate``'s defaults by how they are run (one after the other, same machine), and the CLI."""

@@ -5,6 +5,7 @@ import re
 import sys
 
 import numpy as np
+import pytest
 
 import mr_env
 from mr_env.results import provenance, write_json
@@ -35,3 +36,23 @@ def test_provenance_names_the_command_as_typed(monkeypatch):
     monkeypatch.setattr(sys, "argv", ["/x/mrdamper/__main__.py", "table1"])
     assert provenance()["command"] == "python -m mrdamper table1"
     assert provenance("given")["command"] == "given"
+
+
+def test_reproduce_counts_bitwise_equal_rows_and_the_largest_difference(load_benchmark, tmp_path):
+    bench = load_benchmark("reproduce")
+
+    def run(*rows):
+        return {"results": [{"scenario": s, "policy": p, "rmse": r} for s, p, r in rows]}
+
+    ref = run(("a", "cascade", 2.0), ("b", "cascade", 4.0), ("a", "agent", 10.0), ("c", "agent", 1.0))
+    other = run(("a", "cascade", 2.0), ("b", "cascade", 4.0 * (1 + 1e-12)), ("a", "agent", 11.0), ("d", "agent", 1.0))
+    out = bench.compare(ref, other)
+    assert (out["rows"], out["identical"]) == (3, 1)
+    assert out["policies"]["cascade"]["identical"] == 1 and 0 < out["policies"]["cascade"]["max_relative"] < 1e-11
+    agent = out["policies"]["agent"]
+    assert agent["max_relative"] == pytest.approx(0.1) and agent["at"] == "a" and agent["other_rmse"] == 11.0
+    assert out["only_in_reference"] == ["c agent"] and out["only_in_other"] == ["d agent"]
+    (tmp_path / "bad.json").write_text('{"results": [{"policy": "x"}]}')
+    (tmp_path / "ok.json").write_text(json.dumps(ref))
+    with pytest.raises(SystemExit, match="not a mrdamper evaluate results.json"):
+        bench.main([str(tmp_path / "ok.json"), str(tmp_path / "bad.json")])
