@@ -18,7 +18,9 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from mr_env.results import write_json
+import numpy as np
+
+from mr_env.results import simd, write_json
 
 
 def _rows(data: dict[str, Any], what: str) -> dict[tuple[str, str], float]:
@@ -54,18 +56,6 @@ def compare(reference: dict[str, Any], other: dict[str, Any]) -> dict[str, Any]:
     }
 
 
-def simd() -> dict[str, list[str]]:
-    """This machine's NumPy SIMD extensions (``numpy.show_runtime()``'s), for the record."""
-    import numpy as np
-
-    try:
-        from numpy._core._multiarray_umath import __cpu_baseline__, __cpu_dispatch__, __cpu_features__
-    except ImportError:  # NumPy < 2
-        return {}
-    found = [f for f in __cpu_dispatch__ if __cpu_features__.get(f)]
-    return {"numpy": [np.__version__], "baseline": list(__cpu_baseline__), "found": found}
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("reference", type=Path, help="the results.json to reproduce (e.g. docs/results/evaluate.json)")
@@ -78,7 +68,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (OSError, ValueError) as exc:
         raise SystemExit(f"reproduce: {exc}") from None
     out["reference"] = {"file": str(args.reference), "measured": data[0].get("provenance", {})}
-    out["other"] = {"file": str(args.other), "measured": data[1].get("provenance", {}), "simd": simd()}
+    out["other"] = {
+        "file": str(args.other),
+        "measured": data[1].get("provenance", {}),
+        "simd": {"numpy": [np.__version__], **simd()},
+    }
     print(f"{out['identical']} of {out['rows']} rows equal to the bit")
     print(f"{'policy':<18} {'rows':>4} {'equal':>5} {'max rel. diff':>13}  where")
     for name, p in out["policies"].items():

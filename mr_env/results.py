@@ -23,17 +23,30 @@ def _plain(value: Any) -> Any:
     return str(value)
 
 
+def simd() -> dict[str, list[str]]:
+    """NumPy's SIMD extensions on this machine (``numpy.show_runtime()``'s: its compiled baseline and the dispatch
+    targets this CPU has); empty where NumPy does not say (before 2.0). Two CPUs of one model name can differ here,
+    and NumPy picks its kernels, so its rounding, by them."""
+    try:
+        from numpy._core._multiarray_umath import __cpu_baseline__, __cpu_dispatch__, __cpu_features__
+    except ImportError:
+        return {}
+    return {"baseline": list(__cpu_baseline__), "found": [f for f in __cpu_dispatch__ if __cpu_features__.get(f)]}
+
+
 def machine() -> str:
-    """The machine a measurement ran on, in words (CPU model, cores, OS, Python, NumPy): no host name."""
+    """The machine a measurement ran on, in words (CPU model, cores, OS, Python, NumPy and the widest SIMD
+    extension it dispatches to here, :func:`simd`): no host name."""
     cpu = platform.processor() or platform.machine()
     try:
         with open("/proc/cpuinfo") as f:
             cpu = next((ln.split(":", 1)[1].strip() for ln in f if ln.startswith("model name")), cpu)
     except OSError:
         pass
+    found = simd().get("found") or []
     return (
         f"{cpu}, {os.cpu_count()} cores, {platform.system()} {platform.machine()}, "
-        f"Python {platform.python_version()}, NumPy {np.__version__}"
+        f"Python {platform.python_version()}, NumPy {np.__version__}" + (f" (SIMD {found[-1]})" if found else "")
     )
 
 

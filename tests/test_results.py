@@ -22,6 +22,11 @@ def test_write_json_makes_folders_prints_and_writes_what_json_cannot_hold_as_tex
     assert set(prov) == {"command", "date", "machine", "version", "env_id"} and prov["env_id"] == mr_env.ENV_ID
     assert re.fullmatch(r"\d{4}-\d\d-\d\dT\d\d:\d\d:\d\dZ", prov["date"])
     assert "cores" in prov["machine"] and prov["command"]
+    from mr_env.results import simd
+
+    found = simd().get("found")
+    if found:  # NumPy >= 2 says which SIMD kernels it dispatches to: CPUs of one model name can differ there
+        assert prov["machine"].endswith(f"(SIMD {found[-1]})")
 
 
 def test_write_json_keeps_a_given_provenance_and_lists_unchanged(tmp_path, capsys):
