@@ -10,8 +10,9 @@ It runs one ``mrdamper train`` that does two things:
    the dense 20 ms preview of its demonstration env; the agent's own env previews its offsets only. Output:
    ``OUT/clone``;
 2. ``--gradient-rounds 12``: 12 rounds on the reward along the identified model's action gradient (η 0.05 → 0.02,
-   16 rows per configuration: :data:`agents.train_cli.GRADIENT_RECIPE`), starting at the clone. Output: ``OUT`` (its
-   best round).
+   16 rows per configuration of the mix's 0.5 s episodes: the shipped ``preview``'s, not
+   :data:`agents.train_cli.GRADIENT_RECIPE`'s 32 of 1.5 s, which were measured on pure agents without preview),
+   starting at the clone. Output: ``OUT`` (its best round).
 
 ``--dry-run`` prints the command without running it.
 """
@@ -33,7 +34,8 @@ def command(seed: int, out: Path) -> list[str]:
             "--action-repeat", "1", "--history", "16", "--history-encoding", "diff", "--pretrain", "mpc",
             "--preview-offsets", ",".join(map(str, DEFAULT_PREVIEW_OFFSETS)), "--pretrain-iterations", "5",
             "--pretrain-epochs", "3", "--pretrain-samples", "300000", "--threads", "1", "--env-kwargs", "coverage",
-            "--gradient-rounds", "12", "--seed", str(seed), "--no-progress", "--out", str(out)]  # fmt: skip
+            "--gradient-rounds", "12", "--gradient-rows", "16", "--gradient-duration", "0.5", "--seed", str(seed),
+            "--no-progress", "--out", str(out)]  # fmt: skip
 
 
 def main(argv: list[str] | None = None) -> int:

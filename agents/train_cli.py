@@ -32,9 +32,10 @@ from agents.train import command_line, train
 from mr_env.observation import ENCODINGS
 
 #: what ``mrdamper train`` trains without ``--algo`` (and without ``--residual``): the best pure-agent recipe measured
-#: on v1 (docs/rl.md: the shipped ``dagger-mg``'s; behaviour cloning + 5 DAgger rounds on the cascade, 16 samples of
-#: history at 10 kHz, both plants, reachable and the paper's references, then 12 rounds on the reward along the
-#: identified model's action gradient); each setting given on the command line replaces its value here
+#: on v1 (docs/rl.md: the shipped ``dagger``'s clone, behaviour cloning + 5 DAgger rounds on the cascade, 16 samples
+#: of history at 10 kHz, both plants, reachable and the paper's references, then 12 rounds on the reward along the
+#: identified model's action gradient, :data:`GRADIENT_RECIPE`); each setting given on the command line replaces its
+#: value here
 RECIPE: dict[str, Any] = {
     "algo": "td3", "config": HYPERPARAMS / "td3-bc.yml", "pretrain": "cascade", "pretrain_iterations": 5,
     "pretrain_epochs": 3, "action_repeat": 1, "history": 16, "history_encoding": "diff", "timesteps": 0,
@@ -45,9 +46,11 @@ PLAIN_DEFAULTS: dict[str, Any] = {
     "pretrain": "none", "pretrain_iterations": 4, "pretrain_epochs": 2, "action_repeat": 5, "history_encoding": "raw",
     "env_kwargs": {}, "gradient_rounds": 0,
 }  # fmt: skip
-#: the step schedule and rollouts of ``--gradient-rounds`` (the shipped ``dagger-mg``'s and ``preview``'s:
-#: :class:`agents.gradient_finetune.GradientConfig`'s fields)
-GRADIENT_RECIPE: dict[str, Any] = {"eta": 0.05, "eta_final": 0.02, "rows": 16}
+#: the step schedule and rollouts of ``--gradient-rounds`` (:class:`agents.gradient_finetune.GradientConfig`'s
+#: fields): 32 episodes per configuration, each as long as ``mrdamper evaluate``'s (1.5 s), measured best in docs/rl.md
+#: (0.80× the clone against 0.90× with the shipped ``dagger-mg``'s 16 episodes of the mix's 0.5 s); ``--gradient-rows``
+#: and ``--gradient-duration`` replace them (``agents.preview_recipe`` keeps the shipped ``preview``'s 16 and 0.5 s)
+GRADIENT_RECIPE: dict[str, Any] = {"eta": 0.05, "eta_final": 0.02, "rows": 32, "duration": 1.5}
 #: where ``--gradient-rounds`` leaves the agent it starts from, inside ``--out``
 CLONE_FOLDER = "clone"
 
@@ -104,10 +107,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--gradient-rounds",
         type=int,
         help="then train the agent this many rounds on the reward along the identified model's action gradient "
-        f"(agents.gradient_finetune: η {GRADIENT_RECIPE['eta']} → {GRADIENT_RECIPE['eta_final']}, "
-        f"{GRADIENT_RECIPE['rows']} episodes per configuration; pure or residual TD3 agents); the agent trained "
-        f"first stays in OUT/{CLONE_FOLDER}, the fine-tuned one (its best round) is OUT (default 0; the default "
-        "recipe's: 12; 4.5–7.7 min on 2 cores)",
+        f"(agents.gradient_finetune: η {GRADIENT_RECIPE['eta']} → {GRADIENT_RECIPE['eta_final']}; pure or "
+        f"residual TD3 agents); the agent trained first stays in OUT/{CLONE_FOLDER}, the fine-tuned one (its best "
+        "round) is OUT (default 0; the default recipe's: 12; about 15 min on 2 cores)",
+    )
+    parser.add_argument(
+        "--gradient-rows",
+        type=int,
+        help=f"episodes per configuration in each round of --gradient-rounds (default {GRADIENT_RECIPE['rows']})",
+    )
+    parser.add_argument(
+        "--gradient-duration",
+        type=float,
+        help="episode length of --gradient-rounds' rollouts, s (default "
+        f"{GRADIENT_RECIPE['duration']:g}, as long as mrdamper evaluate's)",
     )
     add_training_arguments(parser)
 
@@ -281,6 +294,13 @@ def check_training_arguments(args: argparse.Namespace) -> None:
         raise SystemExit(f"--gradient-rounds must be at least 0, got {rounds}")
     if rounds and args.algo != "td3":
         raise SystemExit(f"--gradient-rounds fine-tunes a TD3 actor (--algo td3), not {args.algo}'s")
+    rows, duration = getattr(args, "gradient_rows", None), getattr(args, "gradient_duration", None)
+    if rows is not None and rows < 1:
+        raise SystemExit(f"--gradient-rows must be a whole number >= 1, got {rows}")
+    if duration is not None and not (math.isfinite(duration) and duration > 0):
+        raise SystemExit(f"--gradient-duration must be a positive number of seconds, got {duration}")
+    if (rows is not None or duration is not None) and not rounds:
+        raise SystemExit("--gradient-rows and --gradient-duration set --gradient-rounds' rollouts: give it rounds")
     if rounds and getattr(args, "resume", False):
         raise SystemExit("--gradient-rounds does not go with --resume: resume the run, then fine-tune it with "
                          "python -m agents.gradient_finetune --init-from OUT")  # fmt: skip
@@ -308,7 +328,9 @@ def train_then_finetune(args: argparse.Namespace) -> Path:
     first = copy.copy(args)
     first.out = out / CLONE_FOLDER
     train(first, overrides=dict(args.hyperparams))
-    config = GradientConfig(rounds=args.gradient_rounds, seed=args.seed, **GRADIENT_RECIPE)
+    given = {"rows": getattr(args, "gradient_rows", None), "duration": getattr(args, "gradient_duration", None)}
+    recipe = {**GRADIENT_RECIPE, **{k: v for k, v in given.items() if v is not None}}
+    config = GradientConfig(rounds=args.gradient_rounds, seed=args.seed, **recipe)
     with warnings.catch_warnings():  # its pickle is the run this command has just written
         warnings.simplefilter("ignore", PickleTrustWarning)
         tuner = Finetuner(first.out, config, trust=True)

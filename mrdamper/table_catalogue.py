@@ -109,8 +109,13 @@ register_table("evaluate-seeds", "docs/results/evaluate-seeds.json")(_seeds_tabl
 register_table("evaluate-mismatch-seeds", "docs/results/evaluate-mismatch-seeds.json")(_seeds_table)
 register_table("evaluate-mismatch-gradient", "docs/results/evaluate-mismatch-gradient.json")(_seeds_table)
 register_table("preview-seeds", "docs/results/preview-seeds.json")(_seeds_table)
+register_table("gradient-duration-seeds", "docs/results/gradient_duration_seeds.json")(_seeds_table)
+register_table("default-recipe-seeds", "docs/results/default_recipe_seeds.json")(_seeds_table)
 
 
+@register_table("default-recipe-paired", "docs/results/default_recipe_seeds.json")
+@register_table("gradient-duration-paired", "docs/results/gradient_duration_seeds.json")
+@register_table("gradient-duration-screen", "docs/results/gradient_duration_screen.json")
 @register_table("gradient-rows64-paired", "docs/results/gradient_rows64_seeds.json")
 @register_table("gradient-variants-paired", "docs/results/gradient_variants_seeds.json")
 @register_table("ppo-kl-paired", "docs/results/ppo_kl_seeds.json")

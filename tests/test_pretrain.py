@@ -305,7 +305,8 @@ def test_train_without_algo_trains_the_default_recipe(tmp_path):
     out = tmp_path / "recipe"
     argv = ["train", "--out", str(out), "--n-envs", "4", "--duration", "0.12", "--pretrain-samples", "200",
             "--pretrain-iterations", "0", "--pretrain-epochs", "1", "--eval-freq", "256", "--eval-seeds", "1",
-            "--threads", "1", "--no-progress", "--gradient-rounds", "1"]  # fmt: skip
+            "--threads", "1", "--no-progress", "--gradient-rounds", "1", "--gradient-rows", "2",
+            "--gradient-duration", "0.15"]  # fmt: skip
     assert main(argv) == 0
     # the clone in OUT/clone, then the recipe's gradient fine-tuning from it into OUT
     clone = json.loads((out / "clone" / "agent.json").read_text())
@@ -314,7 +315,8 @@ def test_train_without_algo_trains_the_default_recipe(tmp_path):
     tuned = meta["gradient_finetune"]
     assert meta["init_from"] == str(out / "clone") and meta["command"] == "mrdamper " + " ".join(argv)
     assert tuned["rounds"] == 1 and len(tuned["log"]) == 2 and tuned["seed"] == 0
-    assert (tuned["eta"], tuned["eta_final"], tuned["rows"]) == (0.05, 0.02, 16)  # the shipped dagger-mg's
+    assert (tuned["eta"], tuned["eta_final"]) == (0.05, 0.02)  # the recipe's step schedule
+    assert (tuned["rows"], tuned["duration"]) == (2, 0.15)  # the rollouts the command line gave
     assert all(np.isfinite(e["rmse"]) for e in tuned["log"])
     assert meta["wall_time_s"] >= clone["wall_time_s"]  # the clone's training counted in
     changed = not np.array_equal(np.load(out / "actor.npz")["w0"], np.load(out / "clone" / "actor.npz")["w0"])
@@ -362,3 +364,20 @@ def test_gradient_rounds_default_and_errors(tmp_path):
     ]:
         with pytest.raises(SystemExit, match=message):
             settings(*argv)
+
+
+def test_the_recipe_fine_tunes_on_episodes_as_long_as_the_evaluation(capsys, tmp_path):
+    """Without --gradient-rows/--gradient-duration the fine-tuning rolls out GRADIENT_RECIPE's 32 episodes per
+    configuration of mrdamper evaluate's length; bad values stop before any training, with what is accepted."""
+    from agents.train_cli import GRADIENT_RECIPE
+    from mrdamper.evaluate_cli import FORCE_TRACKING_DURATION
+
+    assert GRADIENT_RECIPE["duration"] == FORCE_TRACKING_DURATION and GRADIENT_RECIPE["rows"] == 32
+    out = tmp_path / "never"
+    for extra, says in ((["--gradient-rows", "0"], "--gradient-rows must be a whole number >= 1, got 0"),
+                        (["--gradient-duration", "nan"], "--gradient-duration must be a positive number"),
+                        (["--gradient-duration", "-1"], "--gradient-duration must be a positive number"),
+                        (["--algo", "td3", "--gradient-rows", "8"], "give it rounds")):  # fmt: skip
+        with pytest.raises(SystemExit, match=says):
+            main(["train", "--out", str(out), *extra])
+    assert not out.exists()  # nothing trained, nothing written

@@ -208,6 +208,7 @@ def test_the_recipe_is_one_command(capsys, tmp_path):
     (train,) = capsys.readouterr().out.splitlines()
     assert train.startswith("mrdamper train --algo td3") and "--pretrain mpc" in train and "--seed 3" in train
     assert f"--out {tmp_path / 'p'}" in train and "--gradient-rounds 12" in train  # the clone: OUT/clone
+    assert "--gradient-rows 16 --gradient-duration 0.5" in train  # the shipped preview's rollouts, not the default's
     with pytest.raises(SystemExit):
         recipe(["--seed", "-1", "--out", str(tmp_path / "p"), "--dry-run"])
     assert "--seed must be a whole number >= 0" in capsys.readouterr().err
