@@ -47,9 +47,10 @@ PLAIN_DEFAULTS: dict[str, Any] = {
     "env_kwargs": {}, "gradient_rounds": 0,
 }  # fmt: skip
 #: the step schedule and rollouts of ``--gradient-rounds`` (:class:`agents.gradient_finetune.GradientConfig`'s
-#: fields): 32 episodes per configuration, each as long as ``mrdamper evaluate``'s (1.5 s), measured best in docs/rl.md
-#: (0.80× the clone against 0.90× with the shipped ``dagger-mg``'s 16 episodes of the mix's 0.5 s); ``--gradient-rows``
-#: and ``--gradient-duration`` replace them (``agents.preview_recipe`` keeps the shipped ``preview``'s 16 and 0.5 s)
+#: fields): 32 episodes per configuration, each as long as ``mrdamper evaluate``'s (1.5 s), measured best in
+#: docs/rl.md (0.84× the clones over 3 seeds, against 0.90× with the shipped ``dagger-mg``'s 16 episodes of the
+#: mix's 0.5 s); ``--gradient-rows`` and ``--gradient-duration`` replace them (``agents.preview_recipe`` keeps the
+#: shipped ``preview``'s 16 and 0.5 s)
 GRADIENT_RECIPE: dict[str, Any] = {"eta": 0.05, "eta_final": 0.02, "rows": 32, "duration": 1.5}
 #: where ``--gradient-rounds`` leaves the agent it starts from, inside ``--out``
 CLONE_FOLDER = "clone"
@@ -328,7 +329,7 @@ def train_then_finetune(args: argparse.Namespace) -> Path:
     first = copy.copy(args)
     first.out = out / CLONE_FOLDER
     train(first, overrides=dict(args.hyperparams))
-    given = {"rows": getattr(args, "gradient_rows", None), "duration": getattr(args, "gradient_duration", None)}
+    given = {"rows": args.gradient_rows, "duration": args.gradient_duration}
     recipe = {**GRADIENT_RECIPE, **{k: v for k, v in given.items() if v is not None}}
     config = GradientConfig(rounds=args.gradient_rounds, seed=args.seed, **recipe)
     with warnings.catch_warnings():  # its pickle is the run this command has just written

@@ -361,23 +361,20 @@ def test_gradient_rounds_default_and_errors(tmp_path):
         (("--gradient-rounds", "-1"), "--gradient-rounds must be at least 0"),
         (("--algo", "sac", "--gradient-rounds", "2"), "fine-tunes a TD3 actor"),
         (("--resume", "--gradient-rounds", "2"), "does not go with --resume"),
+        (("--gradient-rows", "0"), "--gradient-rows must be a whole number >= 1, got 0"),
+        (("--gradient-duration", "nan"), "--gradient-duration must be a positive number"),
+        (("--gradient-duration", "-1"), "--gradient-duration must be a positive number"),
+        (("--algo", "td3", "--gradient-rows", "8"), "give it rounds"),
     ]:
         with pytest.raises(SystemExit, match=message):
             settings(*argv)
+    assert not (tmp_path / "x").exists()  # stopped before any training, nothing written
 
 
-def test_the_recipe_fine_tunes_on_episodes_as_long_as_the_evaluation(capsys, tmp_path):
+def test_the_recipe_fine_tunes_on_episodes_as_long_as_the_evaluation():
     """Without --gradient-rows/--gradient-duration the fine-tuning rolls out GRADIENT_RECIPE's 32 episodes per
-    configuration of mrdamper evaluate's length; bad values stop before any training, with what is accepted."""
+    configuration of mrdamper evaluate's length."""
     from agents.train_cli import GRADIENT_RECIPE
     from mrdamper.evaluate_cli import FORCE_TRACKING_DURATION
 
     assert GRADIENT_RECIPE["duration"] == FORCE_TRACKING_DURATION and GRADIENT_RECIPE["rows"] == 32
-    out = tmp_path / "never"
-    for extra, says in ((["--gradient-rows", "0"], "--gradient-rows must be a whole number >= 1, got 0"),
-                        (["--gradient-duration", "nan"], "--gradient-duration must be a positive number"),
-                        (["--gradient-duration", "-1"], "--gradient-duration must be a positive number"),
-                        (["--algo", "td3", "--gradient-rows", "8"], "give it rounds")):  # fmt: skip
-        with pytest.raises(SystemExit, match=says):
-            main(["train", "--out", str(out), *extra])
-    assert not out.exists()  # nothing trained, nothing written
