@@ -5,18 +5,19 @@
   with each episode's reset spread over its steps (15000 for ours, 200 for Pendulum-v1);
 * native vector env at N = 1024 vs Gymnasium's ``CartPoleVectorEnv`` at N = 1024: env-steps/s of
   stepping within episodes (target ours ≥ 0.5 × CartPole), and separately the time of one reset of all
-  rows (each row's random draws and the first window of its series, :mod:`mr_env.episode`) for the default
-  env and for random scenarios (:data:`RESET_SCENARIOS`); target ≤ 0.2 s;
+  rows, median of 5 (each row's random draws and the first window of its series, :mod:`mr_env.episode`), for
+  the default env and for random scenarios (:data:`RESET_SCENARIOS`); target ≤ 0.2 s;
 * the training mix (:data:`TRAINING_MIX`: reachable reference, road, random multisine δ, random plant
   variation, 1.5 s) against the default env at the same N: one whole episode (reset and every step; target
-  ≤ 1.5×), the time the plant's memory of the rows' random motions takes alone (the default env's sine motion
-  shares one; the training mix can cost no less), and the memory a reset of all rows allocates at its peak
+  ≤ 1.5×), the env's first (it maps the episode arrays' pages) and a later one; the time the plant's memory
+  of the rows' random motions takes alone (the default env's sine motion shares one; the training mix can
+  cost no less); and the memory a reset of all rows allocates at its peak
   (tracemalloc) with the episode arrays it keeps (``--only-random`` runs this part alone, e.g. to compare two
   versions of the code);
 * the cascade controller's compute per step (``predict`` on one observation, and per row on a batch of
   1024): the 10 kHz loop leaves 100 µs.
 
-    python benchmarks/throughput.py --steps 20000 --repeats 5 --json results/throughput.json
+    python benchmarks/throughput.py --steps 20000 --repeats 5 --json docs/results/throughput.json
 """
 
 from __future__ import annotations
@@ -112,20 +113,24 @@ def make_native(n: int, kwargs: dict):
     return gym.make_vec(mr_env.ENV_ID, num_envs=n, vectorization_mode="vector_entry_point", **kwargs)
 
 
-def time_episode(n: int, kwargs: dict) -> float:
-    """Seconds for one whole episode of all ``n`` rows: a reset and every step, zero actions (after a warm-up
-    reset)."""
+def time_episodes(n: int, kwargs: dict, episodes: int = 2) -> list[float]:
+    """Seconds for each of ``episodes`` whole episodes of all ``n`` rows in one vector env: a reset and every step,
+    zero actions (after a warm-up reset). The first episode writes the env's episode arrays for the first time
+    (the OS maps their pages then: 1.5 GiB for the training mix at 1024 rows); a later one is what a training
+    run pays per episode."""
     venv = make_native(n, kwargs)
     venv.reset(seed=0)
     actions = np.zeros(venv.action_space.shape, dtype=venv.action_space.dtype)
     steps = venv.unwrapped.n_steps if hasattr(venv, "unwrapped") else venv.n_steps
-    t0 = time.perf_counter()
-    venv.reset(seed=1)
-    for _ in range(steps):
-        venv.step(actions)
-    seconds = time.perf_counter() - t0
+    out = []
+    for episode in range(episodes):
+        t0 = time.perf_counter()
+        venv.reset(seed=1 + episode)
+        for _ in range(steps):
+            venv.step(actions)
+        out.append(time.perf_counter() - t0)
     venv.close()
-    return seconds
+    return out
 
 
 def reset_memory(n: int, kwargs: dict) -> dict[str, float]:
@@ -162,11 +167,12 @@ def memory_floor(n: int) -> float:
 
 
 def random_scenarios(n: int) -> dict:
-    """The training mix against the default env at ``n`` rows: reset, whole episode, memory."""
+    """The training mix against the default env at ``n`` rows: reset, whole episodes (first and later), memory."""
     resets = {name: time_reset(n, kwargs) for name, kwargs in RESET_SCENARIOS.items()}
-    # the default env's episode is a few seconds and varies between runs on a shared machine: the median of 3
-    default_episode = float(np.median([time_episode(n, {}) for _ in range(3)]))
-    mix_episode = time_episode(n, TRAINING_MIX)
+    # the default env's episodes are a few seconds and vary between runs on a shared machine: medians of 3 envs
+    defaults = np.array([time_episodes(n, {}) for _ in range(3)])
+    default_episode, default_later = (float(np.median(defaults[:, j])) for j in range(2))
+    mix_episode, mix_later = time_episodes(n, TRAINING_MIX)
     floor = memory_floor(n)
     out = {
         "num_envs": n,
@@ -176,6 +182,9 @@ def random_scenarios(n: int) -> dict:
         "default_episode_s": default_episode,
         "training_mix_episode_s": mix_episode,
         "ratio_training_mix_episode_over_default": mix_episode / default_episode,
+        "default_later_episode_s": default_later,
+        "training_mix_later_episode_s": mix_later,
+        "ratio_training_mix_later_episode_over_default": mix_later / default_later,
         "training_mix_memory_run_s": floor,
         "ratio_memory_run_over_default_episode": floor / default_episode,
         "training_mix_memory": reset_memory(n, TRAINING_MIX),
@@ -183,10 +192,11 @@ def random_scenarios(n: int) -> dict:
     }
     for name, seconds in resets.items():
         print(f"reset of all {n} rows, {name}: {seconds:.2f} s (target <= 0.2 s)")
-    print(
-        f"one whole episode of {n} rows: default {default_episode:.2f} s, training mix {mix_episode:.2f} s, "
-        f"ratio {mix_episode / default_episode:.2f} (target <= 1.5)"
-    )
+    for which, d, m in (("first", default_episode, mix_episode), ("later", default_later, mix_later)):
+        print(
+            f"one whole episode of {n} rows ({which} in its env): default {d:.2f} s, training mix {m:.2f} s, "
+            f"ratio {m / d:.2f} (target <= 1.5)"
+        )
     print(
         f"of which the plant's memory of {n} random motions alone: {floor:.2f} s, "
         f"{floor / default_episode:.2f}× the default episode (the default env shares one memory)"
@@ -200,15 +210,18 @@ def random_scenarios(n: int) -> dict:
     return out
 
 
-def time_reset(n: int, kwargs: dict) -> float:
-    """Seconds for one reset of all ``n`` rows of the native vector env (after a first, warm-up reset)."""
+def time_reset(n: int, kwargs: dict, repeats: int = 5) -> float:
+    """Median seconds of ``repeats`` resets of all ``n`` rows of the native vector env (after a first, warm-up
+    reset; each reset draws new episodes)."""
     venv = make_native(n, kwargs)
     venv.reset(seed=0)
-    t0 = time.perf_counter()
-    venv.reset(seed=1)
-    seconds = time.perf_counter() - t0
+    runs = []
+    for seed in range(1, repeats + 1):
+        t0 = time.perf_counter()
+        venv.reset(seed=seed)
+        runs.append(time.perf_counter() - t0)
     venv.close()
-    return seconds
+    return float(np.median(runs))
 
 
 def time_policy(n: int, steps: int, repeats: int) -> float:

@@ -46,8 +46,6 @@ started]``. Inference is plain NumPy.
 
 from __future__ import annotations
 
-import math
-import operator
 from pathlib import Path
 from typing import Any
 
@@ -56,12 +54,13 @@ import numpy as np
 from controllers.base import EnvInterface, ObservationPolicy, env_interface
 from controllers.eso import ExtendedStateObserver
 from controllers.eso_smc import DEFAULT_EPS, DEFAULT_PHI
+from controllers.kernels import BAD_COMMAND, BAD_OBSERVATION, BAD_STATE, cascade_constants, cascade_one
 from controllers.registry import register_policy
 from controllers.smc import SlidingModeGains, SlidingModeLaw
 from mr_env.env_config import OBS
-from mr_env.plants.gated import GatedModel, _solve_current
+from mr_env.plants.gated import GatedModel, _solve_current, output_weights
 from mr_env.plants.gated_inverse import GatedInverse
-from mr_env.plants.gated_scalar import ScalarGatedStep, solve_current_scalar
+from mr_env.plants.hysteresis import _Z_LIMIT
 from mr_env.plants.model_file import check_current_range, load_model
 from mr_env.plants.rnn import RNNModel
 
@@ -238,9 +237,8 @@ class CascadePolicy(_EsoSmcOnCurrent):
         if self.adapt:
             self.state_dim += 12
         self._steppers: dict[int, Any] = {}
-        self._scalar = ScalarGatedStep(forward)
         self.has_fast_path = not self.adapt
-        self._scale_list = self._scale.tolist()
+        self._kernel_constants = self._pack_kernel_constants()
 
     @classmethod
     def from_env(
@@ -284,6 +282,21 @@ class CascadePolicy(_EsoSmcOnCurrent):
         model = check_model(forward, ts, "forward", current_max)
         return cls(interface, current_max, observer, law, model, inner_bandwidth, hold_force, adapt, forgetting)
 
+    def _pack_kernel_constants(self) -> np.ndarray:
+        """The single-observation kernel's constants (:func:`controllers.kernels.cascade_constants`)."""
+        model, obs, law = self.forward, self.observer, self.law
+        g = law.gains
+        Q, Px, Pv = output_weights(model)
+        k_ts = model.kappa * model.ts
+        values = {
+            "mid": self._mid, "half": self._half, "eso_gain": obs._K, "law_gain": law.params.gain,
+            "rho": model.rho, "inv_is": 1.0 / model.scales["current"], "current_max": self.current_max,
+            "cmax": self._cmax, "hold2": self.hold_force**2, "inner": self._lam / (1.0 - self._rho),
+            "c": g.c, "eps": g.eps, "m": g.m, "phi": g.phi, "sign": float(g.switching == "sign"),
+            "a0_over_k": law._a0_over_K, "a1": law.params.a1, "z_limit": _Z_LIMIT,
+        }  # fmt: skip
+        return cascade_constants(values, self._scale, obs.Ad, obs.Bd, obs.gain, Px, Pv, k_ts, k_ts * model.beta, Q)
+
     def stepper(self, n: int) -> Any:
         st = self._steppers.get(n)
         if st is None:
@@ -293,13 +306,10 @@ class CascadePolicy(_EsoSmcOnCurrent):
     def _predict_one(
         self, observation: np.ndarray, state: np.ndarray | None, episode_start: Any
     ) -> tuple[np.ndarray, np.ndarray]:
-        """The steps of :meth:`_command` for one row in floats (the same arithmetic up to rounding): the
-        single-observation fast path of :meth:`ObservationPolicy.predict`."""
-        obs = observation.tolist()
-        if not all(map(math.isfinite, obs)):
-            raise ValueError("observation contains NaN or inf (rows [0])")
-        ref, ref_rate, ref_acc, force, error, x, v, prev = map(operator.mul, obs, self._scale_list)
-        prev += self._mid
+        """The steps of :meth:`_command` for one row, compiled (:func:`controllers.kernels.cascade_one`: the same
+        arithmetic up to rounding): the single-observation fast path of :meth:`ObservationPolicy.predict`."""
+        if observation.dtype != np.float32:
+            observation = observation.astype(np.float64)  # (exact: the kernel takes float32 or float64)
         if state is None:
             state, fresh = np.zeros((1, self.state_dim)), True
         else:
@@ -310,44 +320,19 @@ class CascadePolicy(_EsoSmcOnCurrent):
                 fresh = bool(es.item())
             else:
                 fresh = bool(self._check_episode_start(es, 1)[0])
-        row = state[0].tolist()
-        if not fresh and not all(map(math.isfinite, row)):
+        status, action = cascade_one(observation, state, fresh, self._kernel_constants)
+        if status == BAD_OBSERVATION:
+            raise ValueError("observation contains NaN or inf (rows [0])")
+        if status == BAD_STATE:
             raise ValueError(
                 f"{type(self).__name__} state contains NaN or inf in rows [0]; "
                 "pass state=None or episode_start=True for them to start fresh"
             )
-        sc, lag = self._scalar, self._lag
-        if fresh:
-            zhat, mem, u, ahead = [force / self.law.params.gain, 0.0, 0.0], [0.0] * sc.n_hidden, 0.0, None
-            prev_coef = [0.0] * 3
-        else:
-            mem, u, coef = sc.step(row[3:lag], row[lag], prev, x, v)
-            c0, c1, c2 = coef
-            c = u * sc.inv_is
-            zhat = self.observer.update_one(row[:3], force, c0 + c * (c1 + c * c2))
-            if row[self._started] > 0.5:
-                o0, o1, o2 = row[self._prev]
-                ahead = [2.0 * c0 - o0, 2.0 * c1 - o1, 2.0 * c2 - o2]
-            else:
-                ahead = coef
-            prev_coef = coef
-        if ahead is None:
-            i = 0.0  # no memory yet: 0 A
-        else:
-            w_cmd = self.law.command_one(force, error, zhat[1], zhat[2], ref_rate, ref_acc)
-            a0, a1, a2 = ahead
-            u_des = solve_current_scalar(a0, a1, a2, w_cmd, sc.inv_is, self.current_max)
-            width = self._cmax * (a1 + self._cmax * a2)
-            width *= width
-            i = u + (u_des - u) * (width / (width + self.hold_force**2)) * (self._lam / (1.0 - self._rho))
-            i = 0.0 if i < 0.0 else (self.current_max if i > self.current_max else i)
-        if not math.isfinite(i):
+        if status == BAD_COMMAND:
             raise FloatingPointError(
                 f"{type(self).__name__} produced a non-finite command in rows [0] (diverged state?)"
             )
-        state[0] = [*zhat, *mem, u, *prev_coef, 0.0 if fresh else 1.0]
-        a = (i - self._mid) / self._half
-        return np.array([min(max(a, -1.0), 1.0)], dtype=np.float32), state
+        return np.array([action], dtype=np.float32), state
 
     def _command(self, phys: np.ndarray, state: np.ndarray, fresh: np.ndarray | None) -> np.ndarray:
         st = self.stepper(phys.shape[0])

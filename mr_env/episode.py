@@ -160,18 +160,19 @@ def reset_components(components: Sequence[Any], rngs: Sequence[np.random.Generat
 def _central(f: np.ndarray, a: int, b: int, ts: float, T: int, off: int = 0) -> np.ndarray:
     """Central differences of ``f`` along its last axis at the samples a … b - 1 of a grid of T + 1 samples
     ``ts`` apart, one-sided at the grid's ends: ``np.gradient``'s numbers, bitwise. ``f[..., j - off]``
-    holds sample j for j in [a - 1, b] ∩ [0, T]."""
-    out = np.empty((*f.shape[:-1], b - a))
+    holds sample j for j in [a - 1, b] ∩ [0, T]. Computed time-major (the episode's series are (n, T + 1)
+    views of time-major arrays: time first is the contiguous order) and returned as a view, time last."""
+    f = np.moveaxis(f, -1, 0)
+    out = np.empty((b - a, *f.shape[1:]))
     i0, i1 = max(a, 1), min(b, T)
     if i1 > i0:
-        out[..., i0 - a : i1 - a] = (f[..., i0 + 1 - off : i1 + 1 - off] - f[..., i0 - 1 - off : i1 - 1 - off]) / (
-            2.0 * ts
-        )
+        np.subtract(f[i0 + 1 - off : i1 + 1 - off], f[i0 - 1 - off : i1 - 1 - off], out=out[i0 - a : i1 - a])
+        out[i0 - a : i1 - a] /= 2.0 * ts
     if a == 0:
-        out[..., 0] = (f[..., 1 - off] - f[..., -off]) / ts
+        out[0] = (f[1 - off] - f[-off]) / ts
     if b == T + 1:
-        out[..., -1] = (f[..., T - off] - f[..., T - 1 - off]) / ts
-    return out
+        out[-1] = (f[T - off] - f[T - 1 - off]) / ts
+    return np.moveaxis(out, 0, -1)
 
 
 def _rates(f: np.ndarray, a: int, b: int, ts: float, T: int, off: int) -> tuple[np.ndarray, np.ndarray]:

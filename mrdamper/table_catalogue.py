@@ -370,6 +370,7 @@ def _throughput_random(data: dict[str, Any]) -> Rows:
     resets = data["vector_reset_all_rows_s_by_scenario"]
     default, mix = data["default_episode_s"], data["training_mix_episode_s"]
     rows = [[f"reset of {n} rows: {name}", f"{s:.3f} s", "", "≤ 0.2 s"] for name, s in resets.items()]
+    later, mix_later = data["default_later_episode_s"], data["training_mix_later_episode_s"]
     rows += [
         [f"one whole episode of {n} rows (reset and 15 000 steps): default env", f"{default:.2f} s", "1.00", ""],
         ["the same: training mix", f"{mix:.2f} s", f"{mix / default:.2f}", "≤ 1.5 × default"],
@@ -379,11 +380,49 @@ def _throughput_random(data: dict[str, Any]) -> Rows:
             f"{data['ratio_memory_run_over_default_episode']:.2f}",
             "",
         ],
+        ["a later episode in the same env: default env", f"{later:.2f} s", "1.00", ""],
+        ["the same: training mix", f"{mix_later:.2f} s", f"{mix_later / later:.2f}", "≤ 1.5 × default"],
     ]
     for name in ("default", "training_mix"):
         m = data[f"{name}_memory"]
         rows.append([f"reset peak allocation, {name.replace('_', ' ')}", f"{m['reset_peak_mib']:.0f} MiB", "", ""])
     return ["measurement", "figure", "× default episode", "target"], rows
+
+
+@register_table("throughput", "docs/results/throughput.json", align="lrrrl")
+def _throughput(data: dict[str, Any]) -> Rows:
+    """``benchmarks/throughput.py``: the env and the cascade against Gymnasium's references, one run."""
+    p, n = data["pendulum_us_per_step"], data["num_envs"]
+    rows = [
+        ["single env step, Hammerstein plant (µs)", f"{data['mrdamper_hammerstein_us_per_step']:.2f}",
+         f"{p:.2f}", f"{data['ratio_hammerstein_over_pendulum']:.2f}", "≤ 0.7"],
+        ["single env step, linear plant (µs)", f"{data['mrdamper_linear_us_per_step']:.2f}", f"{p:.2f}",
+         f"{data['ratio_linear_over_pendulum']:.2f}", ""],
+        ["the same with each reset spread over its episode (µs)",
+         f"{data['mrdamper_hammerstein_us_per_step_with_resets']:.2f}",
+         f"{data['pendulum_us_per_step_with_resets']:.2f}", f"{data['ratio_with_resets']:.2f}", ""],
+        ["cascade predict, one observation (µs)", f"{data['cascade_us_per_step_single']:.2f}", f"{p:.2f}",
+         f"{data['cascade_us_per_step_single'] / p:.2f}", "≤ 0.5"],
+        [f"cascade predict, per row of {n} (µs)", f"{data['cascade_us_per_step_per_row_batched']:.2f}", "", "", ""],
+        [f"vector env, {n} rows (env-steps/s; CartPoleVectorEnv)", f"{data['mrdamper_vector_steps_per_s']:.3g}",
+         f"{data['cartpole_vector_steps_per_s']:.3g}", f"{data['ratio_vector_over_cartpole']:.2f}", "≥ 0.8"],
+    ]  # fmt: skip
+    return ["measurement", "ours", "reference (Pendulum-v1)", "ratio", "target"], rows
+
+
+@register_table("plant-kernels", "docs/results/plant_kernels.json", align="lrrrl")
+def _plant_kernels(data: dict[str, Any]) -> Rows:
+    """``benchmarks/plant_kernels.py``: the compiled plant recurrences against the NumPy code they replaced."""
+    n, h = data["num_envs"], data["hysteresis_step"]
+    rows = [[f"hysteresis units' step, {n} rows × {data['hidden_units']} units (µs per sample)",
+             f"{h['numpy_us_per_sample']:.1f}", f"{h['compiled_us_per_sample']:.1f}", f"{h['ratio']:.2f}",
+             "yes" if h["bitwise"] else "NO"]]  # fmt: skip
+    for name, f in data["forced_from_memory"].items():
+        rows.append(
+            [f"forces along {data['window']} samples × {n} rows, {name} (ms)", f"{f['numpy_ms_per_window']:.1f}",
+             f"{f['compiled_ms_per_window']:.1f}", f"{f['ratio']:.2f}", "yes" if f["bitwise"] else "NO"]
+        )  # fmt: skip
+    return ["recurrence", "NumPy", "compiled", "× NumPy", "bitwise"], rows
 
 
 @register_table("rl-throughput", "docs/results/rl_throughput.json", align="lrrrrl")

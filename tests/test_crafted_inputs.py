@@ -241,10 +241,13 @@ def test_an_agent_loads_from_agent_json_and_actor_npz_alone(tmp_path):
 PROBE = textwrap.dedent(
     """
     import json, pickle, sys
-    calls = []
+    calls, jit_cache = [], []
     for name in ("load", "loads"):
         def spy(*a, _real=getattr(pickle, name), _name=name, **k):
-            calls.append("pickle." + _name)
+            # Numba reads its own on-disk JIT cache (index and compiled code, written beside the package's
+            # .pyc files) through pickle: counted apart, it is no file a user or an agent folder hands in
+            caller = sys._getframe(1).f_globals.get("__name__", "")
+            (jit_cache if caller.startswith("numba.") else calls).append("pickle." + _name)
             return _real(*a, **k)
         setattr(pickle, name, spy)
     class Unpickler(pickle.Unpickler):
@@ -255,7 +258,7 @@ PROBE = textwrap.dedent(
     from mrdamper.cli import main
     rc = main(sys.argv[1:])
     seen = [m for m in ("torch", "stable_baselines3", "sb3_contrib", "cloudpickle") if m in sys.modules]
-    print("PROBE " + json.dumps({"rc": rc, "pickle": calls, "imported": seen}))
+    print("PROBE " + json.dumps({"rc": rc, "pickle": calls, "jit_cache": jit_cache, "imported": seen}))
     """
 )
 

@@ -39,10 +39,11 @@ What follows by construction, not by clamping:
   bias: from rest with the piston at rest w = 0 at every current; after the piston stops the units relax
   to 0 and so does the force.
 
-Inference is plain NumPy (:class:`GatedStepper`, no allocation per step); identification is
-:mod:`mr_env.identification.gated_fit` (NumPy least squares, seconds). The hysteresis units' step is
-:mod:`mr_env.plants.hysteresis`, the matched inverse model :mod:`mr_env.plants.gated_inverse`, and one row in
-plain floats (the controllers' single-observation path) :mod:`mr_env.plants.gated_scalar`.
+Inference is NumPy (:class:`GatedStepper`, no allocation per step) with the hysteresis units' step compiled
+(:mod:`mr_env.plants.hysteresis` over :mod:`mr_env.plants.kernels`, bitwise the NumPy step); identification is
+:mod:`mr_env.identification.gated_fit` (NumPy least squares, seconds). The matched inverse model is
+:mod:`mr_env.plants.gated_inverse`, and one row in plain floats (the controllers' single-observation path)
+:mod:`mr_env.plants.gated_scalar`.
 """
 
 from __future__ import annotations

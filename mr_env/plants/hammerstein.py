@@ -8,6 +8,7 @@ figures); :class:`HammersteinPlant` is the batched per-step plant the environmen
 
 from __future__ import annotations
 
+import functools
 import math
 from pathlib import Path
 
@@ -15,7 +16,8 @@ import numpy as np
 
 from mr_env.plants.base import CURRENT_CONTINUOUS, CurrentPlant, ResponseCache
 from mr_env.plants.gated import GatedModel
-from mr_env.plants.linear_block import LinearBlock, LinearBlockParams
+from mr_env.plants.kernels import forced_window
+from mr_env.plants.linear_block import LinearBlock, LinearBlockParams, discrete_tf
 from mr_env.plants.model_file import TS_RTOL, check_current_range, load_model
 from mr_env.plants.rnn import RNNModel
 
@@ -236,25 +238,52 @@ class HammersteinPlant(CurrentPlant):
         (the coil lag's filter state, for an array ``current``) and ``block`` (2, m) (G(s)'s) hold the states
         at ``start`` and receive those at its end; None: from rest (``start`` 0). Bitwise the whole episode's.
         A constant current's coil lag is the closed form from rest at t_0: u after step k is i (1 - ρ^(k+1))."""
-        T = coef.shape[0]
         model = self.model
         rho = model.rho
-        if np.ndim(current) == 0:
-            u = (float(current) * -np.expm1(np.arange(start + 1, start + T + 1) * math.log(rho)))[:, None]
-        else:
-            from scipy.signal import lfilter
-
+        delta = np.asarray(delta, dtype=float)
+        shapes = [coef.shape[:2], delta.shape]
+        if np.ndim(current) != 0:
             current = np.asarray(current, dtype=float)
-            if lag is None:
-                u = lfilter([1.0 - rho], [1.0, -rho], current, axis=0)
-            else:
-                u, lag[...] = lfilter([1.0 - rho], [1.0, -rho], current, axis=0, zi=lag)
-        w = model.gated_output(coef, u)
+            shapes.append(current.shape)
         if scales is not None:
             scales = np.asarray(scales, dtype=float).reshape(-1, 2)
-            w = scales[:, 1] * coef[..., 0] + scales[:, 0] * (w - coef[..., 0])
-        # (T', m), or wider by broadcasting
-        return LinearBlock(self.ts, self.linear_params).simulate(w + delta, state=block)
+            shapes.append((1, scales.shape[0]))
+        T, m = np.broadcast_shapes(*shapes)  # (T', m), or wider by broadcasting
+        if np.ndim(current) == 0:
+            u_fixed = float(current) * -np.expm1(np.arange(start + 1, start + T + 1) * math.log(rho))
+            current, lag_state = np.empty((T, 0)), np.empty(0)
+        else:
+            u_fixed, current = np.empty(0), np.broadcast_to(current, (T, m))
+            lag_state = np.zeros(m) if lag is None else lag.reshape(m)
+        b, a = self._transfer_function
+        out = np.empty((T, m))
+        forced_window(
+            np.broadcast_to(coef, (T, m, coef.shape[2])),
+            u_fixed,
+            current,
+            lag_state,
+            np.array([1.0 - rho, -rho]),
+            model.scales["current"],
+            np.empty((0, 2)) if scales is None else np.broadcast_to(scales, (m, 2)),
+            np.broadcast_to(delta, (T, m)),
+            b,
+            a,
+            np.zeros((2, m)) if block is None else block,
+            out,
+        )
+        if lag is not None and current.shape[1] and not np.shares_memory(lag, lag_state):
+            lag[...] = lag_state.reshape(lag.shape)
+        return out
+
+    @functools.cached_property
+    def _transfer_function(self) -> tuple[np.ndarray, np.ndarray]:
+        """G(s)'s z-domain coefficients (b (3,), a (3,), a[0] = 1) as :func:`scipy.signal.lfilter` runs them:
+        normalised by a[0], b padded to a's length (:meth:`LinearBlock.simulate`'s filter)."""
+        block = LinearBlock(self.ts, self.linear_params)
+        num, den = discrete_tf(block.Ad, block.Bd, block._gain)
+        b = np.zeros(den.size)
+        b[: num.size] = num
+        return b / den[0], den / den[0]
 
     def _network(self, current: np.ndarray, x1: np.ndarray, v1: np.ndarray) -> np.ndarray:
         inputs = np.stack([current, x1, v1], axis=-1)

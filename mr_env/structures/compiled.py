@@ -113,7 +113,7 @@ class CompiledLoop:
         if self.kernel == "gated":
             st = p._rnn
             head = (st._rho, st._inv_is, _Z_LIMIT)
-            return (st._zz, st._u, p.block.z, _c(st._work.k_ts[0]), _c(st._work.kb_ts[0]), _c(st._Q),
+            return (st._zz, st._u, p.block.z, _c(st._work.k_ts), _c(st._work.kb_ts), _c(st._Q),
                     _c(st._Px), _c(st._Pv), _block_consts(p.block, head))  # fmt: skip
         rig, c = p.rig, p.rig._c
         params = [getattr(c, f) for f in kernels.RIG_PARAMS[:14]] + [rig.h, float(c.square), float(c.has_k0)]
