@@ -14,8 +14,9 @@ and plots):
 Every configuration must give the same figures (all but the compute-time column), bitwise; the script checks it
 and fails otherwise. Reported per configuration: wall time, CPU time (this process and its children) and the
 ratio to the first configuration's wall time, measured one after the other on the same machine; and the whole
-CLI (``mrdamper evaluate --out DIR``, a fresh process: imports, tables, CSV/JSON and plots) with its defaults.
-Target: the CLI ≤ 60 s on a 2-core machine.
+CLI (``mrdamper evaluate --out DIR``, a fresh process: imports, tables, CSV/JSON and plots) with its defaults,
+once as it runs (Numba's on-disk cache of the compiled kernels filled) and once with an empty cache, as on a fresh
+install (every kernel the run uses compiled in it). Target: the CLI ≤ 60 s on a 2-core machine, JIT included.
 
 Where the time goes, from the last configuration: each process's wall time (``evaluate(timings=)``), split into
 its policies' own compute (each policy's measured ``policy_us`` × steps × its rows; a pooled controller's time is
@@ -94,15 +95,20 @@ def breakdown(rows: list[dict[str, Any]], timings: dict[str, Any]) -> list[dict[
     return out
 
 
-def time_cli() -> float:
-    """Wall seconds of ``mrdamper evaluate --out DIR --quiet`` in a fresh process (its defaults)."""
-    with tempfile.TemporaryDirectory() as out:
+def time_cli(cold_jit: bool = False) -> float:
+    """Wall seconds of ``mrdamper evaluate --out DIR --quiet`` in a fresh process (its defaults); ``cold_jit``: with
+    an empty Numba cache (``NUMBA_CACHE_DIR`` a new folder), so every kernel the run uses is compiled in it, as
+    on a fresh install."""
+    with tempfile.TemporaryDirectory() as out, tempfile.TemporaryDirectory() as cache:
+        env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parent.parent)}
+        if cold_jit:
+            env["NUMBA_CACHE_DIR"] = cache
         tic = time.perf_counter()
         subprocess.run(
             [sys.executable, "-m", "mrdamper", "evaluate", "--out", out, "--quiet"],
             check=True,
             stdout=subprocess.DEVNULL,
-            env={**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parent.parent)},
+            env=env,
         )
         return time.perf_counter() - tic
 
@@ -146,8 +152,10 @@ def main(argv: list[str] | None = None) -> int:
     }
     if not args.no_cli:
         result["cli_wall_s"] = time_cli()
+        result["cli_cold_jit_wall_s"] = time_cli(cold_jit=True)
         print(f"mrdamper evaluate (defaults, jobs {default_jobs()}, fresh process, with plots): "
-              f"{result['cli_wall_s']:.1f} s (target <= 60 s)")  # fmt: skip
+              f"{result['cli_wall_s']:.1f} s, with an empty Numba cache {result['cli_cold_jit_wall_s']:.1f} s "
+              "(target <= 60 s)")  # fmt: skip
     if args.json:
         write_json(args.json, result)
         print(f"wrote {args.json}")

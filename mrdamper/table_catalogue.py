@@ -117,6 +117,7 @@ register_table("default-recipe-seeds", "docs/results/default_recipe_seeds.json")
 @register_table("gradient-duration-paired", "docs/results/gradient_duration_seeds.json")
 @register_table("gradient-duration-screen", "docs/results/gradient_duration_screen.json")
 @register_table("gradient-duration-screen-b", "docs/results/gradient_duration_screen_b.json")
+@register_table("gradient-duration-screen-c", "docs/results/gradient_duration_screen_c.json")
 @register_table("gradient-rows64-paired", "docs/results/gradient_rows64_seeds.json")
 @register_table("gradient-variants-paired", "docs/results/gradient_variants_seeds.json")
 @register_table("ppo-kl-paired", "docs/results/ppo_kl_seeds.json")
@@ -461,6 +462,9 @@ def _evaluate_speed(data: dict[str, Any]) -> Rows:
     if "cli_wall_s" in data:
         cli = f"{data['cli_wall_s']:.1f}"
         rows.append(["`mrdamper evaluate` (CLI: imports, tables, plots)", cli, "", "", "≤ 60 s"])
+    if "cli_cold_jit_wall_s" in data:
+        cold = f"{data['cli_cold_jit_wall_s']:.1f}"
+        rows.append(["the same with an empty Numba cache (every kernel compiled)", cold, "", "", "≤ 60 s"])
     rows.append(["same figures in every configuration (bitwise)", "yes" if data["same_figures"] else "NO", "", "", ""])
     return ["how it runs", "wall (s)", "CPU (s)", "× first", "target"], rows
 
