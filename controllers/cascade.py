@@ -303,6 +303,17 @@ class CascadePolicy(_EsoSmcOnCurrent):
             st = self._steppers[n] = self.forward.stepper(n)
         return st
 
+    def _one_start(self, state: np.ndarray | None, episode_start: Any) -> tuple[np.ndarray, bool]:
+        """The single-observation path's state (a fresh one for None) and whether its episode starts here."""
+        if state is None:
+            return np.zeros((1, self.state_dim)), True
+        es = episode_start
+        if es is None:
+            return state, False
+        if type(es) is np.ndarray and es.shape == (1,):
+            return state, bool(es.item())
+        return state, bool(self._check_episode_start(es, 1)[0])
+
     def _predict_one(
         self, observation: np.ndarray, state: np.ndarray | None, episode_start: Any
     ) -> tuple[np.ndarray, np.ndarray]:
@@ -310,16 +321,7 @@ class CascadePolicy(_EsoSmcOnCurrent):
         arithmetic up to rounding): the single-observation fast path of :meth:`ObservationPolicy.predict`."""
         if observation.dtype != np.float32:
             observation = observation.astype(np.float64)  # (exact: the kernel takes float32 or float64)
-        if state is None:
-            state, fresh = np.zeros((1, self.state_dim)), True
-        else:
-            es = episode_start
-            if es is None:
-                fresh = False
-            elif type(es) is np.ndarray and es.shape == (1,):
-                fresh = bool(es.item())
-            else:
-                fresh = bool(self._check_episode_start(es, 1)[0])
+        state, fresh = self._one_start(state, episode_start)
         status, action = cascade_one(observation, state, fresh, self._kernel_constants)
         if status == BAD_OBSERVATION:
             raise ValueError("observation contains NaN or inf (rows [0])")

@@ -19,16 +19,7 @@ def predict_one(policy: Any, observation: np.ndarray, state: np.ndarray | None, 
         raise ValueError("observation contains NaN or inf (rows [0])")
     ref, ref_rate, ref_acc, force, error, x, v, prev = map(operator.mul, obs, policy._scale.tolist())
     prev += policy._mid
-    if state is None:
-        state, fresh = np.zeros((1, policy.state_dim)), True
-    else:
-        es = episode_start
-        if es is None:
-            fresh = False
-        elif type(es) is np.ndarray and es.shape == (1,):
-            fresh = bool(es.item())
-        else:
-            fresh = bool(policy._check_episode_start(es, 1)[0])
+    state, fresh = policy._one_start(state, episode_start)
     row = state[0].tolist()
     if not fresh and not all(map(math.isfinite, row)):
         raise ValueError(
