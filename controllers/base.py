@@ -145,7 +145,7 @@ class ObservationPolicy(ABC):
 
     #: number of state entries per row
     state_dim: int = 0
-    #: True where the subclass implements :meth:`_predict_one`, a fast path for one observation in floats
+    #: True where the subclass implements :meth:`_predict_one`, a fast path for one observation (floats, or compiled)
     has_fast_path: bool = False
     #: True where the class's registered builder reads only the env's controller interface and every row is
     #: computed on its own (the same numbers at any batch size): a batch may run several copies as one

@@ -1,6 +1,8 @@
 """The gated forward model's single-observation fast path: one row of a :class:`~mr_env.plants.gated.GatedModel`
 stepped in plain Python floats (:class:`ScalarGatedStep`) and its static inverse for one row
-(:func:`solve_current_scalar`), for the controllers' single-env steps.
+(:func:`solve_current_scalar`), for the controllers' single-env steps: the MPC's memory ahead of the present, and
+the tests' oracle of the cascade's compiled single-observation step (:func:`controllers.kernels.cascade_one`, which
+computes the same numbers).
 """
 
 from __future__ import annotations
