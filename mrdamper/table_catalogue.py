@@ -111,9 +111,11 @@ register_table("evaluate-mismatch-gradient", "docs/results/evaluate-mismatch-gra
 register_table("preview-seeds", "docs/results/preview-seeds.json")(_seeds_table)
 register_table("gradient-duration-seeds", "docs/results/gradient_duration_seeds.json")(_seeds_table)
 register_table("default-recipe-seeds", "docs/results/default_recipe_seeds.json")(_seeds_table)
+register_table("default-recipe3-seeds", "docs/results/default_recipe3_seeds.json")(_seeds_table)
 
 
 @register_table("default-recipe-paired", "docs/results/default_recipe_seeds.json")
+@register_table("default-recipe3-paired", "docs/results/default_recipe3_seeds.json")
 @register_table("gradient-duration-paired", "docs/results/gradient_duration_seeds.json")
 @register_table("gradient-duration-screen", "docs/results/gradient_duration_screen.json")
 @register_table("gradient-duration-screen-b", "docs/results/gradient_duration_screen_b.json")
