@@ -59,9 +59,9 @@ def units(plant: HammersteinPlant, n: int, steps: int, repeats: int) -> dict:
         return z
 
     compiled = lambda z, vk: hysteresis_step(z, vk, k, b, TS, work=work)  # noqa: E731
-    numpy = lambda z, vk: numpy_step(z, vk, k, b, TS)  # noqa: E731
-    same = bool(np.array_equal(run(compiled), run(numpy)))
-    t_np, t_c = (median_time(lambda f=f: run(f), repeats) / steps * 1e6 for f in (numpy, compiled))
+    reference = lambda z, vk: numpy_step(z, vk, k, b, TS)  # noqa: E731
+    same = bool(np.array_equal(run(compiled), run(reference)))
+    t_np, t_c = (median_time(lambda f=f: run(f), repeats) / steps * 1e6 for f in (reference, compiled))
     return {"numpy_us_per_sample": t_np, "compiled_us_per_sample": t_c, "ratio": t_c / t_np, "bitwise": same}
 
 
@@ -78,10 +78,10 @@ def forces(plant: HammersteinPlant, n: int, window: int, repeats: int) -> dict:
             lag, block = np.zeros((1, n)), np.zeros((2, n))
             return f(coef, current, delta, scales, 0, lag, block), lag, block
 
-        compiled = lambda *a: plant.forced_from_memory(*a)  # noqa: E731
-        numpy = lambda *a: numpy_forced(plant, *a)  # noqa: E731
-        same = all(np.array_equal(p, q) for p, q in zip(call(compiled), call(numpy), strict=True))
-        t_np, t_c = (median_time(lambda f=f: call(f), repeats) * 1e3 for f in (numpy, compiled))
+        compiled = plant.forced_from_memory
+        reference = lambda *a: numpy_forced(plant, *a)  # noqa: E731
+        same = all(np.array_equal(p, q) for p, q in zip(call(compiled), call(reference), strict=True))
+        t_np, t_c = (median_time(lambda f=f: call(f), repeats) * 1e3 for f in (reference, compiled))
         out[name] = {"numpy_ms_per_window": t_np, "compiled_ms_per_window": t_c, "ratio": t_c / t_np, "bitwise": same}
     return out
 
@@ -102,7 +102,8 @@ def main(argv: list[str] | None = None) -> int:
     threadpool_limits(1, user_api="blas")
     plant = HammersteinPlant(TS)
     t0 = time.perf_counter()  # the kernels' first calls: compiled, or loaded from Numba's cache
-    units(plant, 2, 2, 1), forces(plant, 2, 8, 1)
+    units(plant, 2, 2, 1)
+    forces(plant, 2, 8, 1)
     first_call = time.perf_counter() - t0
     result = {
         "num_envs": args.num_envs,

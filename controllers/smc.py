@@ -101,7 +101,8 @@ class SlidingModeLaw:
     def command_one(
         self, force: float, error: float, z2_hat: float, z3_hat: float, ref_rate: float, ref_acc: float
     ) -> float:
-        """:meth:`__call__` for one row in plain floats (the single-observation fast path)."""
+        """:meth:`__call__` for one row in plain floats: the reference the cascade's compiled single-observation step
+        (:func:`controllers.kernels.cascade_one`) is tested against."""
         g = self.gains
         K = self._K
         e_rate = ref_rate - K * z2_hat

@@ -49,6 +49,10 @@ def test_hysteresis_step_runs_on_views_and_flat_velocities(plant):
     out = hysteresis_step(zz[:, H:], v, k, b, TS, out=zz[:, :H])
     assert out.base is zz.base or out.base is zz
     np.testing.assert_array_equal(zz[:, :H], expected)
+    # in place (out is z): each value is read before it is written
+    z = hard_states(rng, 5, H)
+    expected = oracle_step(z.copy(), v[:, None], k, b, TS)
+    np.testing.assert_array_equal(hysteresis_step(z, v, k, b, TS, out=z), expected)
     # a trajectory: 3000 samples of random motion
     z1 = z2 = np.zeros((3, H))
     for vk in rng.normal(0, 0.4, (3000, 3, 1)):

@@ -61,7 +61,8 @@ class ScalarGatedStep:
 
 
 def solve_current_scalar(a0: float, a1: float, a2: float, w: float, inv_is: float, current_max: float) -> float:
-    """:func:`_solve_current` for one row in floats: the u in [0, current_max] (A) minimising |w(u) - w|."""
+    """:func:`_solve_current` for one row in floats: the u in [0, current_max] (A) minimising |w(u) - w| (the
+    reference of the compiled cascade step's inverse, :func:`controllers.kernels.cascade_one`)."""
     cmax = current_max * inv_is
     cands = [0.0, cmax]
     if abs(a2) < 1e-12 * (abs(a1) + 1e-300):

@@ -32,7 +32,7 @@ def hysteresis_step(
     passes (:func:`~mr_env.plants.kernels.hysteresis_pre`, :func:`~mr_env.plants.kernels.hysteresis_post`) with
     NumPy's ``tanh`` between them, bitwise the NumPy version they replaced (``tests/plant_oracle.py``).
     ``work`` holds the scratch buffers (no allocation per step). Returns the new states (written into ``out``
-    if given; ``out`` must not be ``z``)."""
+    if given; ``out`` may be ``z``: each value is read before it is written)."""
     w = work if work is not None else HysteresisWork(z.shape, kappa, beta, ts)
     out = np.empty_like(z) if out is None else out
     v = np.asarray(v, dtype=float)
