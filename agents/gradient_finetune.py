@@ -49,7 +49,7 @@ from agents.checkpoint import write_evaluations
 from agents.envs import parse_env_kwargs, training_env_kwargs
 from agents.folders import META_FILE, MODEL_FILE, STATS_FILE, agent_folder, load_model, refuse_untrusted
 from agents.policy import AgentPolicy
-from agents.shipped import shipped_folder
+from agents.shipped import TRAINED, shipped_folder
 
 #: how an episode's gradient is scaled before the step: to unit RMS per episode, by the episode's mean squared
 #: error (the gradient of Σ log MSE, i.e. of the geometric mean of the RMSEs), or to unit RMS over the whole round
@@ -387,20 +387,28 @@ def report(specs: list[str], json_path: str | None = None, plot: str | None = No
             raise ValueError(f"{folder}: validated on other episodes than {records[0]['folder']}; report them apart")
         episodes = run_episodes
         log = gf["log"]
+        start_s = _start_wall_time(meta.get("init_from"))
         records.append({
             "label": label or folder.name, "folder": str(path), "init_from": meta.get("init_from"),
             "settings": settings, "rounds": [e["round"] for e in log], "rmse": [e["rmse"] for e in log],
             "return": [e["return"] for e in log], "best_round": gf["best_round"], "wall_time_s": gf["wall_time_s"],
+            "start_wall_time_s": start_s,
         })  # fmt: skip
         if tuner is None:
             tuner = Finetuner(folder, config)
     if tuner is None:
         raise ValueError("report: name at least one run folder")
     refs = {name: tuner.validate(name)[0] for name in references}
-    print(f"{'run':28s} {'start (N)':>10s} {'best (N)':>9s} {'÷ start':>8s}  best round")
+    print(f"{'run':28s} {'start (N)':>10s} {'best (N)':>9s} {'÷ start':>8s} {'best round':>10s} "
+          f"{'tuning (min)':>12s} {'start (min)':>11s} {'total (min)':>11s}")  # fmt: skip
     for r in records:
         best = r["rmse"][r["rounds"].index(r["best_round"])]
-        print(f"{r['label']:28s} {r['rmse'][0]:10.2f} {best:9.2f} {best / r['rmse'][0]:8.2f}  {r['best_round']}")
+        tuning, start = r["wall_time_s"] / 60.0, r["start_wall_time_s"]
+        # the start's own training, where its folder records it (mrdamper train's OUT/clone; not a shipped agent)
+        times = (f"{start / 60.0:11.1f} {tuning + start / 60.0:11.1f}" if start is not None
+                 else f"{'':>11s} {'':>11s}")  # fmt: skip
+        print(f"{r['label']:28s} {r['rmse'][0]:10.2f} {best:9.2f} {best / r['rmse'][0]:8.2f} {r['best_round']:>10d} "
+              f"{tuning:12.1f} {times}")  # fmt: skip
     print("references on the same episodes: " + ", ".join(f"{k} {v:.2f} N" for k, v in refs.items()))
     out = {"runs": records, "references": refs, "validation": {
         "env_kwargs": json.loads(episodes[0]), "rows_per_env": episodes[1], "seed": VALIDATION_SEED,
@@ -412,6 +420,19 @@ def report(specs: list[str], json_path: str | None = None, plot: str | None = No
     if plot:
         _plot(out, plot)
     return out
+
+
+def _start_wall_time(init_from: str | None) -> float | None:
+    """Seconds the start of a fine-tuning trained for, where its folder is a run that records them (``mrdamper
+    train``'s ``OUT/clone``); None for a shipped agent (its time belongs to its own recipe) or a folder gone."""
+    if not init_from:
+        return None
+    path = Path(init_from)
+    meta_path = path / META_FILE
+    if not meta_path.is_file() or TRAINED in path.resolve().parents:
+        return None
+    value = json.loads(meta_path.read_text()).get("wall_time_s")
+    return float(value) if isinstance(value, (int, float)) else None
 
 
 def _plot(data: dict[str, Any], path: str) -> None:

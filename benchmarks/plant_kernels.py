@@ -10,7 +10,9 @@ memory), at ``--num-envs`` rows (default 1024) and 16 hysteresis units per row:
   current and a filtered one, NumPy + ``scipy.signal.lfilter`` against one kernel pass.
 
 Both are checked bitwise equal on the timed data (the compiled code must not move a trajectory), and the first
-call's compile (or load from Numba's on-disk cache) is timed on its own.
+call's compile (or load from Numba's on-disk cache) is timed on its own. And why the units' step keeps NumPy's
+``tanh`` between two compiled passes: ``tanh`` of 10⁷ draws of N(0, 2²) by NumPy (its SIMD loop) and by compiled
+code (libm's, what ``math.tanh`` in a kernel calls), ns per value, and how many values differ and by how many ulp.
 
     python benchmarks/plant_kernels.py --json docs/results/plant_kernels.json
 """
@@ -18,11 +20,13 @@ call's compile (or load from Numba's on-disk cache) is timed on its own.
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
+from numba import njit
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # the NumPy oracle lives with the tests
 from plant_oracle import forced_from_memory as numpy_forced  # noqa: E402
@@ -43,6 +47,25 @@ def median_time(fn, repeats: int) -> float:
         fn()
         runs.append(time.perf_counter() - t0)
     return float(np.median(runs))
+
+
+@njit(cache=True)
+def _libm_tanh(a, out):  # pragma: no cover - compiled
+    for i in range(a.size):
+        out[i] = math.tanh(a[i])
+
+
+def tanh_compared(size: int, repeats: int) -> dict:
+    """NumPy's ``tanh`` against libm's (compiled): ns per value, the fraction of values that differ, the most ulp."""
+    a = np.random.default_rng(2).normal(0.0, 2.0, size)
+    ours, theirs = np.empty_like(a), np.empty_like(a)
+    _libm_tanh(a, ours)  # compile (or load), and both outputs' pages mapped, before timing
+    np.tanh(a, out=theirs)
+    t_np = median_time(lambda: np.tanh(a, out=theirs), repeats) / size * 1e9
+    t_libm = median_time(lambda: _libm_tanh(a, ours), repeats) / size * 1e9
+    ulp = np.abs(ours.view(np.int64) - theirs.view(np.int64))  # same sign: the distance in representable values
+    return {"numpy_ns_per_value": t_np, "libm_ns_per_value": t_libm, "ratio": t_libm / t_np,
+            "fraction_differing": float(np.mean(ulp > 0)), "max_ulp": int(ulp.max()), "values": size}  # fmt: skip
 
 
 def units(plant: HammersteinPlant, n: int, steps: int, repeats: int) -> dict:
@@ -111,6 +134,7 @@ def main(argv: list[str] | None = None) -> int:
         "hysteresis_step": units(plant, args.num_envs, args.steps, args.repeats),
         "forced_from_memory": forces(plant, args.num_envs, args.window, args.repeats),
         "window": args.window,
+        "tanh": tanh_compared(10_000_000, args.repeats),
         "first_calls_s": first_call,
         "repeats": args.repeats,
     }
@@ -119,6 +143,12 @@ def main(argv: list[str] | None = None) -> int:
     print(
         f"hysteresis units, {args.num_envs} rows: NumPy {h['numpy_us_per_sample']:.1f} µs/sample, compiled "
         f"{h['compiled_us_per_sample']:.1f} µs/sample, ratio {h['ratio']:.2f}, bitwise {h['bitwise']}"
+    )
+    th = result["tanh"]
+    print(
+        f"tanh of {th['values']} values: NumPy {th['numpy_ns_per_value']:.2f} ns, libm (compiled) "
+        f"{th['libm_ns_per_value']:.2f} ns, ratio {th['ratio']:.1f}; {th['fraction_differing']:.1%} differ, "
+        f"by at most {th['max_ulp']} ulp"
     )
     for name, f in result["forced_from_memory"].items():
         print(

@@ -425,6 +425,13 @@ def _plant_kernels(data: dict[str, Any]) -> Rows:
             [f"forces along {data['window']} samples × {n} rows, {name} (ms)", f"{f['numpy_ms_per_window']:.1f}",
              f"{f['compiled_ms_per_window']:.1f}", f"{f['ratio']:.2f}", "yes" if f["bitwise"] else "NO"]
         )  # fmt: skip
+    th = data.get("tanh")
+    if th is not None:
+        rows.append(
+            [f"tanh of {th['values']:.0e} values, libm's in compiled code (ns per value)",
+             f"{th['numpy_ns_per_value']:.2f}", f"{th['libm_ns_per_value']:.2f}", f"{th['ratio']:.1f}",
+             f"no: {th['fraction_differing']:.0%} differ, ≤ {th['max_ulp']} ulp"]
+        )  # fmt: skip
     return ["recurrence", "NumPy", "compiled", "× NumPy", "bitwise"], rows
 
 

@@ -170,6 +170,8 @@ def test_one_round_runs_end_to_end_and_reports(tmp_path, capsys):
     main(["--report", f"one round={out}", "--json", str(tmp_path / "curves.json")])
     data = json.loads((tmp_path / "curves.json").read_text())
     assert data["runs"][0]["rounds"] == [0, 1] and set(data["references"]) == {"cascade", "pid", "oracle"}
+    assert data["runs"][0]["start_wall_time_s"] is None  # a shipped start: its time is its own recipe's
+    assert "tuning (min)" in capsys.readouterr().out
     # the cascade's line is the cascade run as mrdamper evaluate runs it (its ESO state threaded through predict)
     logs = []
     for j, kwargs in enumerate(data["validation"]["env_kwargs"]):
@@ -177,3 +179,19 @@ def test_one_round_runs_end_to_end_and_reports(tmp_path, capsys):
         episode = run_policy(venv, make_policy("cascade", venv), seed=VALIDATION_SEED + j)
         logs.append(np.log(episode_metrics(episode, 0.1, venv.current_max)[0]["rmse"]))
     assert data["references"]["cascade"] == pytest.approx(float(np.exp(np.mean(logs))), rel=0.05)
+
+
+def test_the_report_adds_the_start_s_own_training_time(tmp_path):
+    """A start that is a run folder (mrdamper train's OUT/clone) counts in the total; a shipped agent, a folder
+    without agent.json or without a recorded time does not."""
+    from agents.gradient_finetune import _start_wall_time
+    from agents.shipped import shipped_folder
+
+    clone = tmp_path / "clone"
+    clone.mkdir()
+    (clone / "agent.json").write_text(json.dumps({"wall_time_s": 291.5}))
+    assert _start_wall_time(str(clone)) == 291.5
+    (clone / "agent.json").write_text(json.dumps({"algo": "td3"}))
+    assert _start_wall_time(str(clone)) is None
+    assert _start_wall_time(str(tmp_path / "gone")) is None and _start_wall_time(None) is None
+    assert _start_wall_time(str(shipped_folder("dagger"))) is None

@@ -12,8 +12,8 @@ Hammerstein plant's two that an episode runs a window at a time (:mod:`mr_env.ep
 They are **bitwise** the NumPy code they replace (kept in ``tests/plant_oracle.py``, which the tests compare):
 every operation is the same IEEE operation in the same order (Numba emits no fused multiply-adds without
 ``fastmath``), the filters are :func:`scipy.signal.lfilter`'s direct form II transposed, and the one
-transcendental function, ``tanh``, stays NumPy's: libm's differs from it in the last bits (3 ulp on 31 % of
-normal draws on this machine) and is 17× slower than NumPy's SIMD loop, so the units' step is two kernels with
+transcendental function, ``tanh``, stays NumPy's: libm's differs from it in the last bits and is many times
+slower than NumPy's SIMD loop (``benchmarks/plant_kernels.py`` measures both), so the units' step is two kernels with
 ``np.tanh`` between them. Trajectories therefore stay those of ``MRDamperForceTracking-v1``.
 
 The closed-loop env's kernels (:mod:`mr_env.structures.kernels`) are another matter: one row per call, libm's
