@@ -44,13 +44,21 @@ TRAINING_ENV_KWARGS: dict[str, Any] = {
 #: * ``rig-mismatch`` — where the cascade's model is wrong, for a residual agent: the rig and rigs with their
 #:   Bouc–Wen parameters perturbed by ×[0.7, 1.3] per episode, mostly reachable references;
 #: * ``model-mismatch`` — ``coverage`` with a perturbed rig beside each plant (a new damper per episode, none of
-#:   which any model was fitted to), for a pure agent that has to hold up where the model is wrong.
+#:   which any model was fitted to), for a pure agent that has to hold up where the model is wrong;
+#: * ``coverage-road`` — ``coverage`` whose sine-reference episodes run on the road half the time (the road 4 to 1
+#:   against each of the paper's four sine tests, :data:`ROAD_WEIGHTS`) instead of a fifth: the rollouts of the
+#:   gradient fine-tuning (docs/rl.md: the sine reference with road motion is where fine-tuning on ``coverage`` lost).
+ROAD_WEIGHTS = [1, 1, 1, 1, 4]  # MixedExcitation's members: the paper's sine tests (0.052 … 0.524 m/s), the road
+_COVERAGE: list[dict[str, Any]] = [
+    {"reference": "reachable", "excitation": "mixed"},
+    {"plant": "rig", "reference": "reachable", "excitation": "mixed"},
+    {"reference": "sine", "excitation": "mixed", "disturbance": "paper"},
+    {"plant": "rig", "reference": "sine", "excitation": "mixed", "disturbance": "paper"},
+]
 TRAINING_MIXES: dict[str, list[dict[str, Any]]] = {
-    "coverage": [
-        {"reference": "reachable", "excitation": "mixed"},
-        {"plant": "rig", "reference": "reachable", "excitation": "mixed"},
-        {"reference": "sine", "excitation": "mixed", "disturbance": "paper"},
-        {"plant": "rig", "reference": "sine", "excitation": "mixed", "disturbance": "paper"},
+    "coverage": _COVERAGE,
+    "coverage-road": [
+        {**c, "excitation_kwargs": {"weights": ROAD_WEIGHTS}} if c["reference"] == "sine" else c for c in _COVERAGE
     ],
     "rig-mismatch": [
         {"plant": "rig", "reference": "reachable", "excitation": "mixed"},

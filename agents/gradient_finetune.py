@@ -48,7 +48,7 @@ from agents.actor import act_function, module_layers, read_actor_layers, write_a
 from agents.checkpoint import write_evaluations
 from agents.envs import parse_env_kwargs, training_env_kwargs
 from agents.folders import META_FILE, MODEL_FILE, STATS_FILE, agent_folder, load_model, refuse_untrusted
-from agents.policy import AgentPolicy
+from agents.policy import BAND_KWARGS, AgentPolicy
 from agents.shipped import TRAINED, shipped_folder
 
 #: how an episode's gradient is scaled before the step: to unit RMS per episode, by the episode's mean squared
@@ -92,13 +92,13 @@ class GradientConfig:
                 raise ValueError(f"{name} must be a positive finite number, got {value!r}")
 
     def mix(self, agent_mix: list[dict[str, Any]]) -> list[dict[str, Any]]:
-        """The configurations rolled out: ``env_kwargs`` over the training defaults (each one's ``duration`` the
-        agent's, as its first configuration has it), or else the agent's own mix ``agent_mix``; ``duration``
-        replaces every episode length."""
+        """The configurations rolled out: ``env_kwargs`` over the training defaults (each one's ``duration`` and
+        the observation's band entries the agent's, as its first configuration has them: its input needs them), or
+        else the agent's own mix ``agent_mix``; ``duration`` replaces every episode length."""
         if self.env_kwargs is None:
             mix = [dict(kw) for kw in agent_mix]
         else:
-            first = {"duration": agent_mix[0]["duration"]} if "duration" in agent_mix[0] else {}
+            first = {k: agent_mix[0][k] for k in ("duration", *BAND_KWARGS) if k in agent_mix[0]}
             mix = [training_env_kwargs(**{**first, **kw}) for kw in self.env_kwargs]
         return [{**kw, **({"duration": self.duration} if self.duration is not None else {})} for kw in mix]
 
@@ -456,7 +456,7 @@ def _plot(data: dict[str, Any], path: str) -> None:
     plt.close(fig)
 
 
-def _as_mix(value: dict[str, Any] | list[dict[str, Any]]) -> list[dict[str, Any]]:
+def as_mix(value: dict[str, Any] | list[dict[str, Any]]) -> list[dict[str, Any]]:
     """One configuration or a mix, as a mix."""
     return [dict(v) for v in value] if isinstance(value, list) else [dict(value)]
 
@@ -513,7 +513,7 @@ def main(argv: list[str] | None = None) -> int:
         config = GradientConfig(
             args.rounds, args.eta, args.eta_final, args.rows, args.epochs, args.batch_size, args.learning_rate,
             args.normalize, args.validation_rows, args.seed, args.duration,
-            None if args.env_kwargs is None else _as_mix(args.env_kwargs),
+            None if args.env_kwargs is None else as_mix(args.env_kwargs),
         )  # fmt: skip
         tuner = Finetuner(_source(args.init_from), config, trust=args.trust_pickle)
     except ValueError as exc:

@@ -41,6 +41,17 @@ from agents.folders import (
 from agents.preview import PreviewInput, agent_preview, preview_env_kwargs
 from agents.residual import ActionComposer, make_base, make_history
 
+#: the env arguments of the observation's opt-in band entries (:mod:`mr_env.nominal_band`), recorded in the
+#: ``agent.json`` of an agent whose input has them
+BAND_KWARGS = ("band_observation", "band_model")
+
+
+def agent_env_kwargs(meta: dict[str, Any]) -> dict[str, Any]:
+    """The env arguments the agent described by ``meta`` (its ``agent.json``) needs beyond the scenario's: a
+    preview agent's (:func:`agents.preview.preview_env_kwargs`) and the band entries' where its input has them
+    (``PolicyEntry.env_kwargs``; ``{}`` for an agent of the 8 plain entries)."""
+    return {**preview_env_kwargs(meta), **{k: meta[k] for k in BAND_KWARGS if meta.get(k) is not None}}
+
 
 class AgentPolicy:
     """An SB3 model as a ``predict(obs, state, episode_start, deterministic)`` policy on raw observations.
@@ -224,7 +235,9 @@ class AgentPolicy:
                 f"agent {folder} was trained on observations {meta.get('env_observation_shape')} and actions "
                 f"{meta.get('env_action_shape')}, this env has {shape} and {list(single_act.shape)}"
                 + ("" if preview is None else " (its entries beside the preview)")
-            )
+                + (f"; its input has the band entries: make the env with {agent_env_kwargs(meta)}"
+                   if meta.get("band_observation") else "")
+            )  # fmt: skip
         actor = read_actor(folder, trust)
         if actor is None:
             _check_loadable(folder, trust)
@@ -256,9 +269,10 @@ class AgentFolder:
 
     @property
     def env_kwargs(self) -> dict[str, Any]:
-        """The env arguments the agent needs beyond the scenario's (a preview agent's ``preview``; ``{}``
-        otherwise): ``mrdamper evaluate`` makes its env with them, as it does a registered policy's."""
-        return preview_env_kwargs(json.loads((self.path / META_FILE).read_text()))
+        """The env arguments the agent needs beyond the scenario's (a preview agent's ``preview``, the band
+        entries' ``band_observation``; ``{}`` otherwise: :func:`agent_env_kwargs`): ``mrdamper evaluate`` makes its
+        env with them, as it does a registered policy's."""
+        return agent_env_kwargs(json.loads((self.path / META_FILE).read_text()))
 
     def load_for(self, env: Any) -> AgentPolicy:
         return AgentPolicy.load(self.path, env, self.trust)

@@ -8,8 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from agents.folders import META_FILE, _is_agent_folder, _meta, agent_cost, residual_base, trained_env_id
-from agents.policy import AgentPolicy
-from agents.preview import preview_env_kwargs
+from agents.policy import AgentPolicy, agent_env_kwargs
 from controllers.registry import register_policy
 from mr_env import ENV_VERSION, ENV_VERSIONS, env_id, env_version
 
@@ -77,7 +76,7 @@ def register_shipped(name: str, folder: Path, newest: bool, pinned: bool = False
         description="shipped" if newest else f"shipped for {trained_env_id(meta)} only",
         cost=agent_cost(folder),
         pool=None if base == "none" else base,  # its residual base pools with that controller
-        env_kwargs=preview_env_kwargs(meta) or None,  # a preview agent's env previews its offsets
+        env_kwargs=agent_env_kwargs(meta) or None,  # a preview agent's env previews its offsets, a band agent's has it
     )
 
 

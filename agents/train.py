@@ -76,7 +76,7 @@ from agents.hyperparameters import (
     policy_class,
     split_hyperparams,
 )
-from agents.policy import AgentPolicy
+from agents.policy import BAND_KWARGS, AgentPolicy
 from agents.preview import agent_preview
 from agents.reward import RewardTransform
 from mr_env import ENV_ID
@@ -301,6 +301,8 @@ def train(
     eval_kwargs = {**EVAL_ENV_KWARGS, "plant": first["plant"], **({"preview": list(preview)} if preview else {})}
     if "current_max" in first:
         eval_kwargs["current_max"] = first["current_max"]
+    # the observation's opt-in band entries (mr_env.nominal_band): the agent's input needs them in every env it meets
+    eval_kwargs.update({k: first[k] for k in BAND_KWARGS if first.get(k) is not None})
     reward = RewardTransform(
         getattr(args, "reward", "env"),
         getattr(args, "reward_error_scale", 10.0),
@@ -445,11 +447,13 @@ def train(
         "history_encoding": history_kw["history_encoding"],
         "history_rate": "env",
         **({"preview": {"offsets": list(preview), "motion": True}} if preview else {}),
+        **{k: eval_kwargs[k] for k in BAND_KWARGS if k in eval_kwargs},  # the opt-in band entries of its input
         "reward": reward.describe(),
         "ts": ts,
         "env_id": ENV_ID,
         "env_kwargs": env_kwargs,
-        "env_observation_shape": [8],
+        # the env entries the agent's history takes: the 8 of mr_env.env_config.OBS, and the band's 2 where asked
+        "env_observation_shape": [8 + 2 * bool(eval_kwargs.get("band_observation"))],
         "env_action_shape": [1],
         "hyperparameters": {k: (v if isinstance(v, (int, float, str, bool)) else repr(v)) for k, v in hp.items()},
         "gamma": float(model.gamma),

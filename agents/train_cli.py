@@ -123,6 +123,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="episode length of --gradient-rounds' rollouts, s (default "
         f"{GRADIENT_RECIPE['duration']:g}, as long as mrdamper evaluate's)",
     )
+    parser.add_argument(
+        "--gradient-env-kwargs",
+        type=parse_env_kwargs,
+        help="the mix --gradient-rounds rolls out instead of the agent's own (--env-kwargs'): a mix name (e.g. "
+        "coverage-road: the sine reference on the road half the time), a JSON object or a list of them; the "
+        "agent's band entries and episode length carry over",
+    )
     add_training_arguments(parser)
 
 
@@ -300,8 +307,11 @@ def check_training_arguments(args: argparse.Namespace) -> None:
         raise SystemExit(f"--gradient-rows must be a whole number >= 1, got {rows}")
     if duration is not None and not (math.isfinite(duration) and duration > 0):
         raise SystemExit(f"--gradient-duration must be a positive number of seconds, got {duration}")
-    if (rows is not None or duration is not None) and not rounds:
-        raise SystemExit("--gradient-rows and --gradient-duration set --gradient-rounds' rollouts: give it rounds")
+    if (rows is not None or duration is not None or getattr(args, "gradient_env_kwargs", None)) and not rounds:
+        raise SystemExit(
+            "--gradient-rows, --gradient-duration and --gradient-env-kwargs set --gradient-rounds' rollouts: give it "
+            "rounds"
+        )
     if rounds and getattr(args, "resume", False):
         raise SystemExit("--gradient-rounds does not go with --resume: resume the run, then fine-tune it with "
                          "python -m agents.gradient_finetune --init-from OUT")  # fmt: skip
@@ -323,7 +333,7 @@ def run(args: argparse.Namespace) -> int:
 def train_then_finetune(args: argparse.Namespace) -> Path:
     """Train the agent ``args`` describe into ``OUT/clone``, then ``args.gradient_rounds`` rounds of
     :mod:`agents.gradient_finetune` from it into ``OUT`` (the same seed and threads); returns ``OUT``."""
-    from agents.gradient_finetune import Finetuner, GradientConfig, run_finetuner
+    from agents.gradient_finetune import Finetuner, GradientConfig, as_mix, run_finetuner
 
     out = Path(args.out)
     first = copy.copy(args)
@@ -331,7 +341,10 @@ def train_then_finetune(args: argparse.Namespace) -> Path:
     train(first, overrides=dict(args.hyperparams))
     given = {"rows": args.gradient_rows, "duration": args.gradient_duration}
     recipe = {**GRADIENT_RECIPE, **{k: v for k, v in given.items() if v is not None}}
-    config = GradientConfig(rounds=args.gradient_rounds, seed=args.seed, **recipe)
+    mix = getattr(args, "gradient_env_kwargs", None)
+    config = GradientConfig(
+        rounds=args.gradient_rounds, seed=args.seed, env_kwargs=None if mix is None else as_mix(mix), **recipe
+    )
     with warnings.catch_warnings():  # its pickle is the run this command has just written
         warnings.simplefilter("ignore", PickleTrustWarning)
         tuner = Finetuner(first.out, config, trust=True)

@@ -145,6 +145,12 @@ def test_another_mix_replaces_the_agents_own_and_is_recorded(tmp_path):
     meta = json.loads((tmp_path / "out" / "agent.json").read_text())
     assert meta["env_kwargs"] == tuner.env_kwargs and meta["gradient_finetune"]["env_kwargs"] == mix
     assert GradientConfig().mix(own) == own  # without it: the agent's own mix, unchanged
+    # an agent whose input has the band entries keeps them in the mix it is given (and its episode length)
+    banded = [{**kw, "band_observation": "nominal"} for kw in own]
+    road = GradientConfig(env_kwargs=TRAINING_MIXES["coverage-road"]).mix(banded)
+    assert all(kw["band_observation"] == "nominal" and kw["duration"] == own[0]["duration"] for kw in road)
+    sine = [kw for kw in road if kw["reference"] == "sine"]
+    assert sine and all(kw["excitation_kwargs"] == {"weights": [1, 1, 1, 1, 4]} for kw in sine)
 
 
 def test_the_command_line_checks_its_arguments(capsys):

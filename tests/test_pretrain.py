@@ -365,6 +365,7 @@ def test_gradient_rounds_default_and_errors(tmp_path):
         (("--gradient-duration", "nan"), "--gradient-duration must be a positive number"),
         (("--gradient-duration", "-1"), "--gradient-duration must be a positive number"),
         (("--algo", "td3", "--gradient-rows", "8"), "give it rounds"),
+        (("--algo", "td3", "--gradient-env-kwargs", "coverage-road"), "give it rounds"),
     ]:
         with pytest.raises(SystemExit, match=message):
             settings(*argv)

@@ -9,6 +9,7 @@ import json
 import gymnasium as gym
 import numpy as np
 import pytest
+from agent_entries import check_evaluate_and_registry
 
 import mr_env
 from agents.envs import make_training_env
@@ -164,24 +165,13 @@ def test_a_preview_agent_trains_records_its_offsets_and_loads_in_either_env(prev
 
 @pytest.mark.slow
 def test_evaluate_and_the_registry_make_a_preview_agents_env(preview_agent, tmp_path):
-    import shutil
-
-    from agents.shipped import register_shipped
-    from controllers.registry import make_policy, policy_entry
-    from mrdamper.evaluate import evaluate
+    from controllers.registry import make_policy
     from mrdamper.scenarios import Scenario
 
-    scenario = [Scenario("hammerstein", "sine", "sine-0.131", "paper", "none")]
-    rows, _ = evaluate(scenario, ["mpc"], {"p": AgentFolder(preview_agent)}, 1, 0.05, 0.01, progress=False)
-    assert [r["policy"] for r in rows] == ["mpc", "p"] and all(np.isfinite(r["rmse"]) for r in rows)
-    folder = tmp_path / "trained" / "preview-tmp"
-    shutil.copytree(preview_agent, folder)
-    register_shipped("preview-tmp-test", folder, newest=False, pinned=True)
-    assert policy_entry("preview-tmp-test").env_kwargs == {"preview": OFFSETS}
+    scenario = Scenario("hammerstein", "sine", "sine-0.131", "paper", "none")
+    check_evaluate_and_registry(preview_agent, tmp_path, "preview-tmp-test", scenario, "mpc", {"preview": OFFSETS})
     env = gym.make_vec(ENV_ID, num_envs=1, preview=OFFSETS, **KW)
     assert isinstance(make_policy("preview-tmp-test", env), AgentPolicy)
-    rows, _ = evaluate(scenario, ["preview-tmp-test"], {}, 1, 0.05, 0.01, progress=False)  # its env from the entry
-    assert np.isfinite(rows[0]["rmse"])
 
 
 def test_the_preview_summary_checks_the_targets_and_what_it_is_given(load_benchmark):
