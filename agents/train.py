@@ -204,6 +204,15 @@ def command_line(args: argparse.Namespace) -> str:
     return mask_credentials(command)  # agent.json never holds a password
 
 
+def _every_configuration(args: argparse.Namespace, mix: list[dict] | None, extra: dict) -> tuple[Any, list | None]:
+    """``args`` (a copy) and the ``mix`` (None: one configuration, ``args.env_kwargs``) with ``extra`` in every
+    configuration."""
+    mix = [{**c, **extra} for c in mix] if mix else None
+    args = copy.copy(args)
+    args.env_kwargs = mix if mix else {**args.env_kwargs, **extra}
+    return args, mix
+
+
 def train(
     args: argparse.Namespace,
     overrides: dict[str, Any] | None = None,
@@ -263,12 +272,13 @@ def train(
         args.history_stride = start.get("history_stride", 1)
         args.history_encoding = start.get("history_encoding", "raw")
         args.preview_offsets = (agent_preview(start) or (None,))[0]
+        args.band_observation = start.get("band_observation")
     # --env-kwargs: one configuration (a JSON object), or a mix of them (a list) sharing the rows
     mix = [dict(c) for c in args.env_kwargs] if isinstance(args.env_kwargs, list) else None
     if getattr(args, "duration", None) is not None:  # --duration: every configuration's episodes
-        mix = [{**c, "duration": args.duration} for c in mix] if mix else None
-        args = copy.copy(args)
-        args.env_kwargs = mix if mix else {**args.env_kwargs, "duration": args.duration}
+        args, mix = _every_configuration(args, mix, {"duration": args.duration})
+    if getattr(args, "band_observation", None) is not None:  # --band-observation: the band entries in every env
+        args, mix = _every_configuration(args, mix, {"band_observation": args.band_observation})
     preview = getattr(args, "preview_offsets", None) or None  # the agent's preview offsets (agents.preview)
     pretraining = getattr(args, "pretrain", "none")
     if pretraining == "mpc" and preview is None:
@@ -282,9 +292,7 @@ def train(
         from controllers.mpc import MPC_PREVIEW
 
         demo_preview = max(MPC_PREVIEW, max(preview)) if pretraining == "mpc" else list(preview)
-        mix = [{**c, "preview": list(preview)} for c in mix] if mix else None
-        args = copy.copy(args)
-        args.env_kwargs = mix if mix else {**args.env_kwargs, "preview": list(preview)}
+        args, mix = _every_configuration(args, mix, {"preview": list(preview)})
     env_kwargs: Any = [training_env_kwargs(**c) for c in mix] if mix else training_env_kwargs(**args.env_kwargs)
     first = env_kwargs[0] if mix else env_kwargs  # the periodic evaluation runs on its plant
     hp = {**load_hyperparams(args.algo, args.config), **(overrides or {})}

@@ -187,6 +187,13 @@ def add_training_arguments(parser: argparse.ArgumentParser) -> None:
         "env made with preview=OFFSETS (default: none, the agent reads only what the rig measures)",
     )
     parser.add_argument(
+        "--band-observation",
+        choices=("nominal",),
+        help="opt-in band entries in every training env (band_observation='nominal': the reachable band as the "
+        "nominal identified model gives it on the measured motion, mr_env.nominal_band; never the plant stepped's); "
+        "the agent then runs in envs made with them (default: none)",
+    )
+    parser.add_argument(
         "--pretrain-iterations", type=int, help="DAgger rounds after the first fit (default 4; the recipe's: 5)"
     )
     parser.add_argument("--pretrain-samples", type=int, default=300_000, help="agent decisions collected per round")

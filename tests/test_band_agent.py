@@ -35,8 +35,8 @@ def band_agent(tmp_path_factory):
     argv = ["train", "--algo", "td3", "--config", "agents/hyperparams/td3-bc.yml", "--timesteps", "0",
             "--action-repeat", "1", "--history", "4", "--history-encoding", "diff", "--pretrain", "cascade",
             "--pretrain-samples", "400", "--pretrain-iterations", "1", "--pretrain-epochs", "1", "--n-envs", "2",
-            "--env-kwargs", json.dumps({"duration": 0.02, **BAND}), "--eval-seeds", "1", "--threads", "1",
-            "--out", str(out), "--no-progress"]  # fmt: skip
+            "--band-observation", "nominal", "--env-kwargs", '{"duration": 0.02}', "--eval-seeds", "1",
+            "--threads", "1", "--out", str(out), "--no-progress"]  # fmt: skip
     assert main(argv) == 0
     return out
 
@@ -46,6 +46,7 @@ def test_a_band_agent_records_its_band_and_loads_only_where_the_env_has_it(band_
     meta = json.loads((band_agent / "agent.json").read_text())
     assert meta["band_observation"] == "nominal" and meta["env_observation_shape"] == [10]
     assert meta["evaluation_env_kwargs"]["band_observation"] == "nominal"  # its own evaluation env has the band
+    assert meta["env_kwargs"]["band_observation"] == "nominal" and "--band-observation nominal" in meta["command"]
     assert AgentFolder(band_agent).env_kwargs == BAND
     env = gym.make_vec(ENV_ID, num_envs=2, **KW, **BAND)
     policy = AgentPolicy.load(band_agent, env)
