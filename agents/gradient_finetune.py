@@ -387,7 +387,9 @@ def report(specs: list[str], json_path: str | None = None, plot: str | None = No
             raise ValueError(f"{folder}: validated on other episodes than {records[0]['folder']}; report them apart")
         episodes = run_episodes
         log = gf["log"]
-        start_s = _start_wall_time(meta.get("init_from"))
+        total = meta.get("wall_time_s")
+        recorded = round(float(total) - float(gf["wall_time_s"]), 1) if isinstance(total, (int, float)) else None
+        start_s = _start_wall_time(meta.get("init_from"), recorded)
         records.append({
             "label": label or folder.name, "folder": str(path), "init_from": meta.get("init_from"),
             "settings": settings, "rounds": [e["round"] for e in log], "rmse": [e["rmse"] for e in log],
@@ -422,15 +424,19 @@ def report(specs: list[str], json_path: str | None = None, plot: str | None = No
     return out
 
 
-def _start_wall_time(init_from: str | None) -> float | None:
+def _start_wall_time(init_from: str | None, recorded: float | None = None) -> float | None:
     """Seconds the start of a fine-tuning trained for, where its folder is a run that records them (``mrdamper
-    train``'s ``OUT/clone``); None for a shipped agent (its time belongs to its own recipe) or a folder gone."""
+    train``'s ``OUT/clone``), or else ``recorded`` (what the fine-tuned agent's own record holds of its start: its
+    total less the fine-tuning, for a run shipped without its clone); None for a shipped agent (its time belongs
+    to its own recipe), or a folder gone with nothing recorded."""
     if not init_from:
         return None
     path = Path(init_from)
     meta_path = path / META_FILE
-    if not meta_path.is_file() or TRAINED in path.resolve().parents:
+    if TRAINED in path.resolve().parents:
         return None
+    if not meta_path.is_file():
+        return recorded
     value = json.loads(meta_path.read_text()).get("wall_time_s")
     return float(value) if isinstance(value, (int, float)) else None
 

@@ -41,6 +41,11 @@ RECIPE: dict[str, Any] = {
     "pretrain_epochs": 3, "action_repeat": 1, "history": 16, "history_encoding": "diff", "timesteps": 0,
     "env_kwargs": "coverage", "gradient_rounds": 12,
 }  # fmt: skip
+#: the recipe's fine-tuning rollouts where it trains on its own mix (no ``--env-kwargs``): ``coverage`` with its
+#: sine-reference episodes on the road half the time (:data:`agents.envs.TRAINING_MIXES`), measured better than the
+#: clone's own mix in docs/rl.md (0.97× over 3 seeds, and 0.81× the clones against 0.84×); with ``--env-kwargs`` the
+#: fine-tuning rolls out that mix, as any run with ``--gradient-rounds`` does without ``--gradient-env-kwargs``
+RECIPE_GRADIENT_MIX = "coverage-road"
 #: the same settings' defaults with ``--algo`` (a run of one's own: nothing added)
 PLAIN_DEFAULTS: dict[str, Any] = {
     "pretrain": "none", "pretrain_iterations": 4, "pretrain_epochs": 2, "action_repeat": 5, "history_encoding": "raw",
@@ -60,6 +65,7 @@ def resolve_defaults(args: argparse.Namespace) -> argparse.Namespace:
     """Fill the settings the command line left out (None): :data:`RECIPE`'s without ``--algo`` (TD3, with a
     residual base the plain defaults), else :data:`PLAIN_DEFAULTS`. Returns ``args``, changed in place."""
     recipe = getattr(args, "algo", None) is None and getattr(args, "residual", "none") == "none"
+    own_mix = getattr(args, "env_kwargs", None) is None  # the recipe's mix: its fine-tuning rolls out its own variant
     if getattr(args, "resume", False) and getattr(args, "gradient_rounds", None) is None:
         args.gradient_rounds = 0  # a resumed run continues its own training; fine-tune it on its own afterwards
     if getattr(args, "algo", None) is None:
@@ -70,6 +76,9 @@ def resolve_defaults(args: argparse.Namespace) -> argparse.Namespace:
     for name, value in PLAIN_DEFAULTS.items():  # what the recipe leaves (a residual run without --algo)
         if getattr(args, name, None) is None:
             setattr(args, name, value)
+    rollouts = getattr(args, "gradient_env_kwargs", None)
+    if recipe and own_mix and getattr(args, "gradient_rounds", 0) and rollouts is None:
+        args.gradient_env_kwargs = parse_env_kwargs(RECIPE_GRADIENT_MIX)
     return args
 
 
@@ -128,7 +137,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         type=parse_env_kwargs,
         help="the mix --gradient-rounds rolls out instead of the agent's own (--env-kwargs'): a mix name (e.g. "
         "coverage-road: the sine reference on the road half the time), a JSON object or a list of them; the "
-        "agent's band entries and episode length carry over",
+        f"agent's band entries and episode length carry over (default: the agent's own mix; the recipe's on its own "
+        f"mix: {RECIPE_GRADIENT_MIX})",
     )
     add_training_arguments(parser)
 

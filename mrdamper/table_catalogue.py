@@ -112,10 +112,12 @@ register_table("preview-seeds", "docs/results/preview-seeds.json")(_seeds_table)
 register_table("gradient-duration-seeds", "docs/results/gradient_duration_seeds.json")(_seeds_table)
 register_table("default-recipe-seeds", "docs/results/default_recipe_seeds.json")(_seeds_table)
 register_table("default-recipe3-seeds", "docs/results/default_recipe3_seeds.json")(_seeds_table)
+register_table("rollout-band-seeds", "docs/results/rollout_band_seeds.json")(_seeds_table)
 
 
 @register_table("default-recipe-paired", "docs/results/default_recipe_seeds.json")
 @register_table("default-recipe3-paired", "docs/results/default_recipe3_seeds.json")
+@register_table("rollout-band-paired", "docs/results/rollout_band_seeds.json")
 @register_table("gradient-duration-paired", "docs/results/gradient_duration_seeds.json")
 @register_table("gradient-duration-screen", "docs/results/gradient_duration_screen.json")
 @register_table("gradient-duration-screen-b", "docs/results/gradient_duration_screen_b.json")
@@ -210,6 +212,9 @@ def _gradient_finetune(data: dict[str, Any]) -> Rows:
 register_table("gradient-normalize", "docs/results/gradient_normalize.json", align="lllrrrrr")(_gradient_finetune)
 register_table("gradient-mismatch", "docs/results/gradient_mismatch.json", align="lllrrrrr")(_gradient_finetune)
 register_table("gradient-residual", "docs/results/gradient_residual.json", align="lllrrrrr")(_gradient_finetune)
+register_table("gradient-train-default", "docs/results/gradient_train_default.json", align="lllrrrrr")(
+    _gradient_finetune
+)
 
 
 @register_table("table1", "docs/results/table1.json")

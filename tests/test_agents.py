@@ -336,9 +336,12 @@ def test_shipped_agents_load_by_name_and_describe_their_training(version):
     from mrdamper.evaluate import default_policies
 
     names = shipped_agents(version)
-    # the pure agent (its clone, and the clone fine-tuned on the reward: on its own mix, and on one with perturbed
-    # rigs) and the residual one, 3 training seeds each
-    groups = {"dagger", "residual-td3"} | ({"dagger-mg", "dagger-mm", "preview"} if version >= 1 else set())
+    # the pure agent (its clone, and the clone fine-tuned on the reward: on its own mix, on one with perturbed rigs,
+    # as mrdamper train's default recipe does, and with the nominal band in its input) and the residual one, 3
+    # training seeds each
+    groups = {"dagger", "residual-td3"} | (
+        {"dagger-mg", "dagger-mm", "preview", "train-default", "band-road"} if version >= 1 else set()
+    )
     recipes = {f"{g}{s}" for g in groups for s in ("", "-s1", "-s2")}
     if version == 0:
         assert recipes <= set(names)
@@ -347,15 +350,17 @@ def test_shipped_agents_load_by_name_and_describe_their_training(version):
         metas = {n: json.loads((shipped_folder(n) / "agent.json").read_text()) for n in names}
         opted_out = {n for n, m in metas.items() if m.get("default_set") is False}
         # the main job's time: of the fine-tuned families the first seed of dagger-mg only
-        mm_and_preview = {f"{g}{s}" for g in ("dagger-mm", "preview") for s in ("", "-s1", "-s2")}
+        families = ("dagger-mm", "preview", "train-default", "band-road")
+        mm_and_preview = {f"{g}{s}" for g in families for s in ("", "-s1", "-s2")}
         assert opted_out <= {"dagger-mg-s1", "dagger-mg-s2"} | mm_and_preview
         assert set(names) - opted_out == {p for p in default_policies() if p in recipes}
     env = gym.make(mr_env.env_id(version), duration=0.005)
     for name in names:
         meta = json.loads((shipped_folder(name, version) / "agent.json").read_text())
         assert trained_env_id(meta) == mr_env.env_id(version)
-        if "gradient_finetune" in meta:  # a trained agent fine-tuned on the reward, by its own command
-            assert meta["command"].startswith("python -m agents.gradient_finetune --init-from")
+        if "gradient_finetune" in meta:  # a trained agent fine-tuned on the reward: by its own command, or the
+            # whole recipe by mrdamper train (the clone, then the fine-tuning: one command)
+            assert meta["command"].startswith(("python -m agents.gradient_finetune --init-from", "mrdamper train"))
             assert len(meta["gradient_finetune"]["log"]) == meta["gradient_finetune"]["rounds"] + 1
         else:
             trained = meta["timesteps"] > 0 or meta["pretraining"]["log"]  # RL steps, or DAgger rounds only
@@ -366,7 +371,8 @@ def test_shipped_agents_load_by_name_and_describe_their_training(version):
         assert {"stable_baselines3", "torch"} <= set(meta["versions"])
         assert (shipped_folder(name, version) / "agent.zip").stat().st_size < 5_000_000  # small zips
         needs = policy_entry(name).env_kwargs  # a preview agent's env previews its offsets (from agent.json)
-        assert bool(needs) == ("preview" in meta) and (not needs or needs["preview"] == meta["preview"]["offsets"])
+        assert bool(needs) == ("preview" in meta or "band_observation" in meta)
+        assert "preview" not in meta or needs["preview"] == meta["preview"]["offsets"]
         here = gym.make(mr_env.env_id(version), duration=0.005, **(needs or {})) if needs else env
         policy = make_policy(name, here)
         obs, _ = here.reset(seed=0)

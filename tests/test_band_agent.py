@@ -9,11 +9,10 @@ import json
 import gymnasium as gym
 import numpy as np
 import pytest
-from agent_entries import check_evaluate_and_registry
+from agent_entries import check_evaluate_and_registry, smoke_train
 
 import mr_env
 from agents.policy import AgentFolder, AgentPolicy, agent_env_kwargs
-from mrdamper.cli import main
 
 ENV_ID = mr_env.ENV_ID
 BAND = {"band_observation": "nominal"}
@@ -31,14 +30,7 @@ def test_the_env_kwargs_an_agent_needs_come_from_its_record():
 @pytest.fixture(scope="module")
 def band_agent(tmp_path_factory):
     """A tiny agent cloned from the cascade with the band entries in its input (the smoke training)."""
-    out = tmp_path_factory.mktemp("band") / "agent"
-    argv = ["train", "--algo", "td3", "--config", "agents/hyperparams/td3-bc.yml", "--timesteps", "0",
-            "--action-repeat", "1", "--history", "4", "--history-encoding", "diff", "--pretrain", "cascade",
-            "--pretrain-samples", "400", "--pretrain-iterations", "1", "--pretrain-epochs", "1", "--n-envs", "2",
-            "--band-observation", "nominal", "--env-kwargs", '{"duration": 0.02}', "--eval-seeds", "1",
-            "--threads", "1", "--out", str(out), "--no-progress"]  # fmt: skip
-    assert main(argv) == 0
-    return out
+    return smoke_train(tmp_path_factory.mktemp("band") / "agent", "cascade", "--band-observation", "nominal")
 
 
 @pytest.mark.slow

@@ -188,8 +188,9 @@ def test_one_round_runs_end_to_end_and_reports(tmp_path, capsys):
 
 
 def test_the_report_adds_the_start_s_own_training_time(tmp_path):
-    """A start that is a run folder (mrdamper train's OUT/clone) counts in the total; a shipped agent, a folder
-    without agent.json or without a recorded time does not."""
+    """A start that is a run folder (mrdamper train's OUT/clone) counts in the total, and so does a start whose folder
+    is gone with its time in the fine-tuned agent's record; a shipped agent, a folder without a recorded time does
+    not."""
     from agents.gradient_finetune import _start_wall_time
     from agents.shipped import shipped_folder
 
@@ -200,4 +201,6 @@ def test_the_report_adds_the_start_s_own_training_time(tmp_path):
     (clone / "agent.json").write_text(json.dumps({"algo": "td3"}))
     assert _start_wall_time(str(clone)) is None
     assert _start_wall_time(str(tmp_path / "gone")) is None and _start_wall_time(None) is None
+    assert _start_wall_time(str(tmp_path / "gone"), 479.4) == 479.4  # shipped without its clone: its own record
     assert _start_wall_time(str(shipped_folder("dagger"))) is None
+    assert _start_wall_time(str(shipped_folder("dagger")), 479.4) is None

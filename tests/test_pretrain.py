@@ -357,6 +357,14 @@ def test_gradient_rounds_default_and_errors(tmp_path):
     assert settings("--algo", "td3").gradient_rounds == 0
     assert settings("--resume").gradient_rounds == 0
     assert settings("--algo", "td3", "--gradient-rounds", "3").gradient_rounds == 3
+    # the recipe on its own mix fine-tunes on coverage-road; with a mix of one's own, or --algo, on that mix
+    from agents.envs import TRAINING_MIXES
+
+    assert settings().gradient_env_kwargs == TRAINING_MIXES["coverage-road"]
+    assert settings("--env-kwargs", "coverage").gradient_env_kwargs is None
+    assert settings("--algo", "td3", "--gradient-rounds", "3").gradient_env_kwargs is None
+    assert settings("--gradient-rounds", "0").gradient_env_kwargs is None
+    assert settings("--gradient-env-kwargs", "coverage").gradient_env_kwargs == TRAINING_MIXES["coverage"]
     for argv, message in [
         (("--gradient-rounds", "-1"), "--gradient-rounds must be at least 0"),
         (("--algo", "sac", "--gradient-rounds", "2"), "fine-tunes a TD3 actor"),

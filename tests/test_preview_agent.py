@@ -9,7 +9,7 @@ import json
 import gymnasium as gym
 import numpy as np
 import pytest
-from agent_entries import check_evaluate_and_registry
+from agent_entries import check_evaluate_and_registry, smoke_train
 
 import mr_env
 from agents.envs import make_training_env
@@ -137,14 +137,8 @@ def test_bad_preview_settings_are_clear_errors(tmp_path, argv, match, capsys):
 @pytest.fixture(scope="module")
 def preview_agent(tmp_path_factory):
     """A tiny agent distilled from ``mpc`` with the preview at OFFSETS (the smoke training: a few seconds)."""
-    out = tmp_path_factory.mktemp("preview") / "agent"
-    argv = ["train", "--algo", "td3", "--config", "agents/hyperparams/td3-bc.yml", "--timesteps", "0",
-            "--action-repeat", "1", "--history", "4", "--history-encoding", "diff", "--pretrain", "mpc",
-            "--preview-offsets", ",".join(map(str, OFFSETS)), "--pretrain-samples", "400", "--pretrain-iterations",
-            "1", "--pretrain-epochs", "1", "--n-envs", "2", "--env-kwargs", '{"duration": 0.02}', "--eval-seeds", "1",
-            "--threads", "1", "--out", str(out), "--no-progress"]  # fmt: skip
-    assert main(argv) == 0
-    return out
+    offsets = ",".join(map(str, OFFSETS))
+    return smoke_train(tmp_path_factory.mktemp("preview") / "agent", "mpc", "--preview-offsets", offsets)
 
 
 @pytest.mark.slow
