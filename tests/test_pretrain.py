@@ -365,6 +365,8 @@ def test_gradient_rounds_default_and_errors(tmp_path):
     assert settings("--algo", "td3", "--gradient-rounds", "3").gradient_env_kwargs is None
     assert settings("--gradient-rounds", "0").gradient_env_kwargs is None
     assert settings("--gradient-env-kwargs", "coverage").gradient_env_kwargs == TRAINING_MIXES["coverage"]
+    banded = settings("--band-observation", "nominal")  # band-road in one command: the band, then coverage-road
+    assert banded.band_observation == "nominal" and banded.gradient_env_kwargs == TRAINING_MIXES["coverage-road"]
     for argv, message in [
         (("--gradient-rounds", "-1"), "--gradient-rounds must be at least 0"),
         (("--algo", "sac", "--gradient-rounds", "2"), "fine-tunes a TD3 actor"),
