@@ -213,6 +213,18 @@ def _every_configuration(args: argparse.Namespace, mix: list[dict] | None, extra
     return args, mix
 
 
+def _base_entries(env_kwargs: dict[str, Any]) -> int:
+    """The env entries an agent's history takes in an env of ``env_kwargs``: the observation without the preview
+    (the 8 of :data:`mr_env.env_config.OBS`, and the band's where the env has them), as the env's config counts them."""
+    import gymnasium as gym
+
+    env = gym.make(ENV_ID, **{k: v for k, v in env_kwargs.items() if k != "preview"})
+    try:
+        return int(env.unwrapped.config.obs_dim)
+    finally:
+        env.close()
+
+
 def train(
     args: argparse.Namespace,
     overrides: dict[str, Any] | None = None,
@@ -460,8 +472,7 @@ def train(
         "ts": ts,
         "env_id": ENV_ID,
         "env_kwargs": env_kwargs,
-        # the env entries the agent's history takes: the 8 of mr_env.env_config.OBS, and the band's 2 where asked
-        "env_observation_shape": [8 + 2 * bool(eval_kwargs.get("band_observation"))],
+        "env_observation_shape": [_base_entries(eval_kwargs)],
         "env_action_shape": [1],
         "hyperparameters": {k: (v if isinstance(v, (int, float, str, bool)) else repr(v)) for k, v in hp.items()},
         "gamma": float(model.gamma),
