@@ -563,7 +563,12 @@ class EpisodeSignals:
         currents: list[Any] = [0.0, self.current_max]
         if self.reachable:
             refs = self.components[0]
-            hidden = np.stack([refs[r].current(self.t[ka:kb], self.current_max) for r in rows], axis=1)
+            kind = type(refs[rows[0]])
+            if hasattr(kind, "current_rows") and all(type(refs[r]) is kind for r in rows):
+                hidden = kind.current_rows([refs[r] for r in rows], self.t[ka:kb], self.current_max)
+                hidden = np.ascontiguousarray(hidden.T)
+            else:
+                hidden = np.stack([refs[r].current(self.t[ka:kb], self.current_max) for r in rows], axis=1)
             self._base["hidden_current"][ka:kb, sel] = hidden
             currents.append(hidden)
         # time-major (w, m); a shared series' one row serves every column

@@ -397,6 +397,22 @@ def _throughput_random(data: dict[str, Any]) -> Rows:
     return ["measurement", "figure", "× default episode", "target"], rows
 
 
+@register_table("reset-compare", "docs/results/reset_compare.json", align="llrrl")
+def _reset_compare(data: dict[str, Any]) -> Rows:
+    """``benchmarks/reset_compare.py``: the training mix's reset by each checkout, alternating, in one session."""
+    rows = [
+        [
+            f"`{c['commit']}`",
+            ", ".join(f"{t:.3f}" for t in c["rounds_s"]),
+            f"{c['median_s']:.3f} s",
+            f"{c['ratio_to_first']:.2f}",
+            "≤ 0.2 s",
+        ]
+        for c in data["checkouts"]
+    ]
+    return ["code", f"reset of {data['rows']} rows, each round (s)", "median", "× the first", "target"], rows
+
+
 @register_table("throughput", "docs/results/throughput.json", align="lrrrl")
 def _throughput(data: dict[str, Any]) -> Rows:
     """``benchmarks/throughput.py``: the env and the cascade against Gymnasium's references, one run."""

@@ -55,6 +55,27 @@ def _check_range(name: str, bounds: Sequence[float], positive: bool = False) -> 
     return lo, hi
 
 
+def reset_groups(
+    components: Sequence[Any], rngs: Sequence[np.random.Generator], key: Callable[[Any, Any], Any]
+) -> dict[Any, list[int]]:
+    """The indices of the pairs (component, generator) a ``reset_many`` may draw together, grouped by ``key(c,
+    rng)``; every pair whose key is None is reset here, one by one (``c.reset(rng)``). Where an object or a
+    generator is given twice the order of the draws matters: every pair is reset here, in order, and no group is
+    left."""
+    if len({id(c) for c in components}) < len(components) or len({id(g) for g in rngs}) < len(rngs):
+        for c, rng in zip(components, rngs, strict=True):
+            c.reset(rng)
+        return {}
+    groups: dict[Any, list[int]] = {}
+    for j, (c, rng) in enumerate(zip(components, rngs, strict=True)):
+        k = key(c, rng)
+        if k is None:
+            c.reset(rng)
+        else:
+            groups.setdefault(k, []).append(j)
+    return groups
+
+
 class Signal:
     """Base class: a time signal with analytic derivatives, starting at ``start_time``.
 

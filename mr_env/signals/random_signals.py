@@ -9,7 +9,8 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from mr_env.signals.base import Signal, Triple, _check_finite, _check_range
+from mr_env.signals.base import Signal, Triple, _check_finite, _check_range, reset_groups
+from mr_env.signals.kernels import steps_breakpoints
 from mr_env.signals.shapes import Multisine
 
 
@@ -51,6 +52,37 @@ class RandomMultisine(Multisine):
         self.amplitudes, self.frequencies = a, f
         self.phases = rng.uniform(0.0, 2.0 * np.pi, self.n_components)
         self.offset = float(rng.uniform(*self.offset_range))
+
+    def _key(self) -> tuple:
+        return (self.n_components, self.frequency_range, self.amplitude_range, self.offset_range)
+
+    @staticmethod
+    def reset_many(signals: Sequence[RandomMultisine], rngs: Sequence[np.random.Generator]) -> None:
+        """``s.reset(rng)`` for every pair, bitwise: each generator gives the same draws in the same order (its
+        uniform doubles in two calls, ``uniform(a, b)`` being ``a + (b - a) · random()``), and the arithmetic on
+        them runs over all the rows of one parameter set at once, where one row at a time costs a Python call per
+        operation. Shared objects or generators reset one by one, in order."""
+        # (a subclass that draws otherwise resets on its own)
+        groups = reset_groups(signals, rngs, lambda s, _: s._key() if type(s).reset is RandomMultisine.reset else None)
+        for members in groups.values():
+            first = signals[members[0]]
+            n = first.n_components
+            u, split, rest = np.empty((len(members), n)), np.empty((len(members), n)), np.empty((len(members), n + 2))
+            ones = np.ones(n)
+            for i, j in enumerate(members):  # the draws of reset, in its order
+                rng = rngs[j]
+                u[i] = rng.random(n)
+                split[i] = rng.dirichlet(ones)
+                rest[i] = rng.random(n + 2)  # the amplitude sum, the phases, the offset
+            lo, hi = np.log(first.frequency_range)
+            (a0, a1), (o0, o1) = first.amplitude_range, first.offset_range
+            f = np.exp(lo + (hi - lo) * u)
+            a = split * (a0 + (a1 - a0) * rest[:, :1])
+            phases = 0.0 + (2.0 * np.pi - 0.0) * rest[:, 1 : n + 1]
+            offsets = (o0 + (o1 - o0) * rest[:, n + 1]).tolist()
+            for i, j in enumerate(members):
+                sig = signals[j]
+                sig.amplitudes, sig.frequencies, sig.phases, sig.offset = a[i], f[i], phases[i], offsets[i]
 
 
 class RandomSteps(Signal):
@@ -112,20 +144,15 @@ class RandomSteps(Signal):
         """``s.reset(rng)`` for every pair, bitwise: the breakpoints of all of them drawn in one pass.
 
         Where several share their parameters and draw from PCG64 generators, each generator's bound on the count
-        of doubles is drawn in bulk (as :meth:`reset` does) and the breakpoints of all of them are made side by
-        side, one breakpoint per row per pass, with the same arithmetic as :meth:`_draw` (elementwise, IEEE
-        doubles: the same numbers); each generator is then set to where its own draws leave it. The rest (other
+        of doubles is drawn in bulk (as :meth:`reset` does) and the breakpoints of all of them are made by one
+        compiled loop over the rows with the same arithmetic as :meth:`_draw` (IEEE doubles: the same numbers);
+        each generator is then set to where its own draws leave it. The rest (other
         generators, an object given twice) reset one by one."""
-        if len({id(s) for s in steps}) < len(steps) or len({id(g) for g in rngs}) < len(rngs):
-            for step, rng in zip(steps, rngs, strict=True):  # shared objects: the order of the draws matters
-                step.reset(rng)
-            return
-        groups: dict[tuple, list[int]] = {}
-        for j, (step, rng) in enumerate(zip(steps, rngs, strict=True)):
-            if type(rng.bit_generator) is np.random.PCG64 and step._bound() <= cls._BULK:
-                groups.setdefault(step._key(), []).append(j)
-            else:
-                step.reset(rng)
+        groups = reset_groups(
+            steps,
+            rngs,
+            lambda s, g: s._key() if type(g.bit_generator) is np.random.PCG64 and s._bound() <= cls._BULK else None,
+        )
         for members in groups.values():
             if len(members) == 1:
                 steps[members[0]].reset(rngs[members[0]])
@@ -140,7 +167,9 @@ class RandomSteps(Signal):
 
     @staticmethod
     def _draw_many(steps: list[RandomSteps], rngs: list[np.random.Generator]) -> None:
-        """:meth:`_draw` of several of one parameter set from PCG64 generators, row by row in lockstep."""
+        """:meth:`_draw` of several of one parameter set from PCG64 generators: each row's bound of doubles drawn
+        in bulk, its breakpoints made from them by a compiled loop (:func:`mr_env.signals.kernels.steps_breakpoints`,
+        bitwise :meth:`_draw`), its generator then set to where its own draws leave it."""
         first = steps[0]
         m, bound = len(steps), first._bound()
         saved = [rng.bit_generator.state for rng in rngs]
@@ -148,43 +177,18 @@ class RandomSteps(Signal):
         for j, rng in enumerate(rngs):
             doubles[j] = rng.random(bound)
         (l0, l1), (h0, h1), (r0, r1) = first.level_range, first.hold_range, first.ramp_range
-        lspan, hspan, rspan = l1 - l0, h1 - h0, r1 - r0  # as uniform(a, b) = a + (b - a) random()
-        prob, horizon = first.ramp_probability, first.horizon
-        pos = np.zeros(m, dtype=np.intp)
-
-        def take(rows: np.ndarray) -> np.ndarray:
-            out = doubles[rows, pos[rows]]
-            pos[rows] += 1
-            return out
-
-        every = np.arange(m)
         starts, y0, slopes, durations = (np.zeros((m, bound)) for _ in range(4))
-        y0[:, 0] = l0 + lspan * take(every)
-        t = h0 + hspan * take(every)
-        count = np.ones(m, dtype=np.intp)
-        rows = every[t < horizon]
-        while rows.size:
-            k = count[rows]
-            target = l0 + lspan * take(rows)
-            last = k - 1
-            prev_end = y0[rows, last] + slopes[rows, last] * durations[rows, last]
-            ramp = take(rows) < prob
-            ramping = rows[ramp]
-            d = r0 + rspan * take(ramping)
-            starts[rows, k] = t[rows]
-            y0[rows, k] = np.where(ramp, prev_end, target)
-            slopes[ramping, k[ramp]] = (target[ramp] - prev_end[ramp]) / d
-            durations[ramping, k[ramp]] = d
-            t[ramping] += d
-            t[rows] += h0 + hspan * take(rows)
-            count[rows] += 1
-            rows = rows[t[rows] < horizon]
+        count, used = np.zeros(m, dtype=np.int64), np.zeros(m, dtype=np.int64)
+        steps_breakpoints(
+            doubles, l0, l1 - l0, h0, h1 - h0, r0, r1 - r0, first.ramp_probability, first.horizon,
+            starts, y0, slopes, durations, count, used,
+        )  # fmt: skip
         for j, (step, rng) in enumerate(zip(steps, rngs, strict=True)):
             c = count[j]
             step._starts, step._y0 = starts[j, :c].copy(), y0[j, :c].copy()
             step._slopes, step._durations = slopes[j, :c].copy(), durations[j, :c].copy()
             rng.bit_generator.state = saved[j]
-            rng.bit_generator.advance(int(pos[j]))
+            rng.bit_generator.advance(int(used[j]))
 
     def _draw(self, next_double: Callable[[], float]) -> None:
         """The breakpoints from the doubles ``next_double()`` gives in order, as ``Generator.uniform`` and
@@ -223,6 +227,43 @@ class RandomSteps(Signal):
         y = self._y0[i] + self._slopes[i] * np.minimum(dt, self._durations[i])
         dy = np.where(ramping, self._slopes[i], 0.0)
         return y, dy, np.zeros_like(tau)
+
+    @staticmethod
+    def evaluate_rows(steps: Sequence[RandomSteps], t: np.ndarray) -> Triple:
+        """``(y, y', y'')`` (m, w) of the signals ``steps`` (m) at the increasing times ``t`` (w,): row j is bitwise
+        ``steps[j].evaluate(t)`` (the env evaluates its rows' windows this way, and the reachable reference's hidden
+        currents). One search over every row's breakpoints at once, where one row at a time costs a Python call
+        each; the values are the same elementwise arithmetic."""
+        t = np.asarray(t, dtype=float)
+        if t.ndim != 1 or len({s.start_time for s in steps}) > 1 or np.any(t[1:] < t[:-1]):
+            return tuple(np.stack(q) for q in zip(*(s.evaluate(t) for s in steps), strict=True))
+        tau, active = steps[0]._shifted(t)
+        shape = tuple(np.empty((len(steps), t.size)) for _ in range(3))
+        for a in range(0, len(steps), RandomSteps._ROWS):  # a bounded allocation: (rows, w) per chunk
+            chunk = steps[a : a + RandomSteps._ROWS]
+            for out, q in zip(shape, RandomSteps._shape_rows(chunk, tau), strict=True):
+                out[a : a + len(chunk)] = q
+        return Signal._started(shape, active, np.array([s.offset for s in steps])[:, None])
+
+    @staticmethod
+    def _shape_rows(steps: Sequence[RandomSteps], tau: np.ndarray) -> Triple:
+        """:meth:`_shape` of every signal of ``steps`` at the non-decreasing times ``tau`` (w,): (m, w) each."""
+        m, w = len(steps), tau.size
+        counts = np.array([s._starts.size for s in steps])
+        first = np.concatenate(([0], np.cumsum(counts)[:-1]))  # each row's first breakpoint in the flat arrays
+        starts, y0, slopes, durations = (
+            np.concatenate([getattr(s, k) for s in steps]) for k in ("_starts", "_y0", "_slopes", "_durations")
+        )
+        # starts[c] <= tau[k] exactly where k >= searchsorted(tau, starts[c], "left"): the count of a row's
+        # breakpoints at or before each sample (searchsorted(starts, tau, "right") row by row) is a cumulative sum
+        at = np.searchsorted(tau, starts, side="left") + (w + 1) * np.repeat(np.arange(m), counts)
+        seen = np.cumsum(np.bincount(at, minlength=m * (w + 1)).reshape(m, w + 1)[:, :w], axis=1)
+        i = np.where(seen > 0, seen - 1, counts[:, None] - 1) + first[:, None]  # (index -1: the row's last, as alone)
+        dt = tau - starts[i]
+        ramping = dt < durations[i]
+        y = y0[i] + slopes[i] * np.minimum(dt, durations[i])
+        dy = np.where(ramping, slopes[i], 0.0)
+        return y, dy, np.zeros_like(dt)
 
 
 class ReachableReference:
@@ -268,6 +309,12 @@ class ReachableReference:
     def current(self, t: np.ndarray, current_max: float) -> np.ndarray:
         """The hidden current profile (A) at times ``t`` (s)."""
         return np.clip(self.profile.evaluate(t)[0], 0.0, 1.0) * current_max
+
+    @staticmethod
+    def current_rows(refs: Sequence[ReachableReference], t: np.ndarray, current_max: float) -> np.ndarray:
+        """The hidden currents (A) of ``refs`` (m) at the times ``t`` (w,): (m, w), row j bitwise
+        ``refs[j].current(t, current_max)`` (:meth:`RandomSteps.evaluate_rows`)."""
+        return np.clip(RandomSteps.evaluate_rows([r.profile for r in refs], t)[0], 0.0, 1.0) * current_max
 
     def evaluate(self, t: np.ndarray | float) -> Triple:
         raise TypeError(

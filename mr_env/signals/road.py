@@ -7,9 +7,11 @@ from __future__ import annotations
 import math
 import numbers
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
+from mr_env.signals.base import reset_groups
 from mr_env.signals.excitation import Excitation, check_stroke
 from mr_env.signals.sinusoids import ROW_CHUNK, grid_step, sinusoid_sums
 
@@ -125,6 +127,32 @@ class RoadExcitation(Excitation):
         self._shape = self.frequencies**-0.5  # the spectrum's shape, before the scale
         self._amplitudes: np.ndarray | None = None  # the scale is pending
         self._max_velocity: float | None = None
+
+    @staticmethod
+    def reset_many(roads: Sequence[RoadExcitation], rngs: Sequence[np.random.Generator]) -> None:
+        """``r.reset(rng)`` for every pair, bitwise: each generator's jitters and phases in one draw of as many
+        doubles (``uniform(a, b)`` is ``a + (b - a) · random()``), the arithmetic on them over all the rows of one
+        configuration at once, where one row at a time costs a Python call per operation. Shared objects or
+        generators, or a subclass that draws otherwise, reset one by one, in order."""
+
+        def key(road: RoadExcitation, rng: Any) -> tuple | None:
+            ours = type(road).reset is RoadExcitation.reset and isinstance(rng, np.random.Generator)
+            return (road.n_components, road.band) if ours else None
+
+        groups = reset_groups(roads, rngs, key)
+        for (n, band), members in groups.items():
+            u = np.empty((len(members), 2 * n))
+            for i, j in enumerate(members):  # the draws of reset: n jitters, then n phases
+                u[i] = rngs[j].random(2 * n)
+            lo, hi = np.log(band)
+            width = (hi - lo) / n
+            frequencies = np.exp(lo + width * (np.arange(n) + 0.5 + (-0.25 + (0.25 - -0.25) * u[:, :n])))
+            phases = 0.0 + (2.0 * math.pi - 0.0) * u[:, n:]
+            omega, shape = 2.0 * math.pi * frequencies, frequencies**-0.5
+            for i, j in enumerate(members):
+                road = roads[j]
+                road.frequencies, road.phases, road._omega, road._shape = frequencies[i], phases[i], omega[i], shape[i]
+                road._amplitudes, road._max_velocity = None, None
 
     # ---- the scale, for many realisations at once --------------------------------------------------------
     @staticmethod
@@ -264,6 +292,11 @@ def _grid_mean_square(c: np.ndarray, omega: np.ndarray, phases: np.ndarray, n_po
     return 0.5 * (weight * total).sum(axis=1) / n_points  # row by row: the same sum at any count of rows
 
 
+#: The screen of :func:`_continuous_peak` leaves a row as a candidate within this fraction of its Σ|a_i| of its limit:
+#: far above the screen's error (a few units in the last place of Σ|a_i|), far below the curvature margin (about 1 %).
+SCREEN_RTOL = 1e-9
+
+
 def _continuous_peak(
     a: np.ndarray,
     omega: np.ndarray,
@@ -273,19 +306,36 @@ def _continuous_peak(
     per_period: int,
     steps: int,
     limit: np.ndarray | None = None,
+    screen: bool = True,
 ) -> np.ndarray:
     """max over [0, horizon] of |Σ_i a_i sin(ω_i t + φ_i)| for (m, K) components, (m,): the maximum on a grid of
     ``per_period`` samples a period of the frequency ``top`` (Hz), refined by Newton's method on ẋ = 0 from every
     grid point that the curvature bound ½ max|ẍ| Δt² leaves as a candidate (within one step of it). With
     ``limit`` (m,), a row whose grid maximum plus that bound stays below its limit is NaN (not refined): its
-    maximum is below the limit. A row's value depends on its own components only."""
+    maximum is below the limit. A row's value depends on its own components only.
+
+    With ``limit``, a screen comes first: the grid's maximum to a few units in the last place
+    (``sinusoid_sums(..., exact_starts=False)``, a fifth of the sines and cosines), and a row below its limit by
+    more than :data:`SCREEN_RTOL` of its Σ|a_i| is NaN without the exact numbers; the others get this very
+    computation, so every row's value is the one it has without the screen, bitwise."""
     n = max(math.ceil(horizon * top * per_period - 1e-9), 1)
     grid = np.linspace(0.0, horizon, n + 1)
     dt = float(grid[1] - grid[0])
-    ax = np.abs(sinusoid_sums(a, omega, phases, grid, 1)[0])
-    best = ax.max(axis=1)
     accel = a * omega * omega  # |ẍ| ≤ Σ a_i ω_i²
     margin = 0.5 * accel.sum(axis=1) * dt * dt
+    if limit is not None and screen:
+        rough = np.abs(sinusoid_sums(a, omega, phases, grid, 1, exact_starts=False)[0]).max(axis=1)
+        sure = rough + SCREEN_RTOL * np.abs(a).sum(axis=1) + margin < limit
+        if sure.any():
+            out = np.full(a.shape[0], np.nan)
+            keep = ~sure
+            if keep.any():
+                out[keep] = _continuous_peak(
+                    a[keep], omega[keep], phases[keep], horizon, top, per_period, steps, limit[keep], screen=False
+                )
+            return out
+    ax = np.abs(sinusoid_sums(a, omega, phases, grid, 1)[0])
+    best = ax.max(axis=1)
     below = np.zeros(best.shape, dtype=bool) if limit is None else best + margin < limit
     rows, index = np.nonzero((ax >= (best - margin)[:, None]) & ~below[:, None])
     t = grid[index]

@@ -28,6 +28,8 @@ import math
 
 import numpy as np
 
+from mr_env.signals.kernels import rotate_levels
+
 #: Samples per block: the rotation table's length. The env's windows start on multiples of it
 #: (:data:`mr_env.episode.WINDOW_ALIGN` is a multiple).
 BLOCK = 64
@@ -63,15 +65,19 @@ def rotation_table(omega: np.ndarray, step: float) -> np.ndarray:
     table = np.empty((BLOCK, m, 2 * K))
     c, s = table[:, :, :K], table[:, :, K:]
     c[0], s[0] = 1.0, 0.0
-    n = 1
-    while n < BLOCK:
-        angle = (n * step) * omega
-        cn, sn = np.cos(angle), np.sin(angle)
-        c0, s0 = c[:n], s[:n]
-        c[n : 2 * n] = c0 * cn - s0 * sn
-        s[n : 2 * n] = s0 * cn + c0 * sn
-        n *= 2
+    _rotate_by_doubling(c, s, omega, step)
     return table
+
+
+def _rotate_by_doubling(c: np.ndarray, s: np.ndarray, omega: np.ndarray, step: float) -> None:
+    """Fill c[τ], s[τ] (τ ≥ 1, the first axis) with the rotations of c[0] + i s[0] by ω τ h (h = ``step``):
+    e^{iω(τ + n)h} = e^{iωτh} e^{iωnh}, the cos and sin of ω n h for n = 1, 2, 4, … only."""
+    levels = max(len(c) - 1, 0).bit_length()
+    cos_levels, sin_levels = np.empty((levels, *omega.shape)), np.empty((levels, *omega.shape))
+    for level in range(levels):
+        angle = ((1 << level) * step) * omega
+        cos_levels[level], sin_levels[level] = np.cos(angle), np.sin(angle)
+    rotate_levels(c, s, cos_levels, sin_levels)  # the products, one compiled pass
 
 
 #: Signals evaluated together per matrix product batch (bounds the scratch arrays' memory).
@@ -79,7 +85,12 @@ ROW_CHUNK = 128
 
 
 def sinusoid_sums(
-    amplitudes: np.ndarray, omega: np.ndarray, phases: np.ndarray, t: np.ndarray, orders: int = 2
+    amplitudes: np.ndarray,
+    omega: np.ndarray,
+    phases: np.ndarray,
+    t: np.ndarray,
+    orders: int = 2,
+    exact_starts: bool = True,
 ) -> np.ndarray:
     """Σ_i a_i sin(ω_i t + φ_i) and its first ``orders - 1`` time derivatives for ``m`` signals of K
     components each.
@@ -88,6 +99,10 @@ def sinusoid_sums(
         amplitudes, omega, phases: (m, K) arrays: a_i (signal unit), ω_i (rad/s), φ_i (rad).
         t: the times (w,), s; a uniform grid takes the block path (module docstring), any other the direct one.
         orders: 1 (the value), 2 (and its rate) or 3 (and its second derivative).
+        exact_starts: False: on a uniform grid, the block starts' phasors are rotations of the first by
+            ``BLOCK`` steps (:func:`_rotate_by_doubling`: the sin and cos of log2 of the blocks' count, not of
+            every block) — the same sums to a few more units in the last place, not the grid's own numbers
+            (for a screen with a margin, not for the env's series).
 
     Returns:
         (orders, m, w): y, y' (unit/s), y'' (unit/s²).
@@ -110,7 +125,7 @@ def sinusoid_sums(
         if step is None:
             _direct(coef, om[rows], ph[rows], t, out[:, rows])
         else:
-            _blocks(coef, om[rows], ph[rows], t, step, out[:, rows])
+            _blocks(coef, om[rows], ph[rows], t, step, out[:, rows], exact_starts)
     return out
 
 
@@ -124,14 +139,26 @@ def _direct(coef: list[np.ndarray], om: np.ndarray, ph: np.ndarray, t: np.ndarra
 
 
 def _blocks(
-    coef: list[np.ndarray], om: np.ndarray, ph: np.ndarray, t: np.ndarray, step: float, out: np.ndarray
+    coef: list[np.ndarray],
+    om: np.ndarray,
+    ph: np.ndarray,
+    t: np.ndarray,
+    step: float,
+    out: np.ndarray,
+    exact_starts: bool = True,
 ) -> None:
     """The sums on a uniform grid of step ``step``: block starts' phasors times the rotation table."""
     m, K = om.shape
     orders = len(coef)
     n_blocks = -(-t.size // BLOCK)
-    theta = t[::BLOCK][None, :, None] * om[:, None, :] + ph[:, None, :]  # (m, n_blocks, K): from each block's start
-    er, ei = np.cos(theta), np.sin(theta)
+    if exact_starts:
+        theta = t[::BLOCK][None, :, None] * om[:, None, :] + ph[:, None, :]  # (m, n_blocks, K): each block's start
+        er, ei = np.cos(theta), np.sin(theta)
+    else:  # e^{i(ω (t_0 + j BLOCK h) + φ)} by rotation from the first block's
+        er, ei = np.empty((n_blocks, m, K)), np.empty((n_blocks, m, K))
+        er[0], ei[0] = np.cos(float(t[0]) * om + ph), np.sin(float(t[0]) * om + ph)
+        _rotate_by_doubling(er, ei, om, BLOCK * step)
+        er, ei = er.transpose(1, 0, 2), ei.transpose(1, 0, 2)
     width = max(n_blocks, 2)  # at least two columns: one column would be a matrix-vector product (another kernel)
     right = np.zeros((m, 2 * K, orders * width))
     for d, cd in enumerate(coef):
