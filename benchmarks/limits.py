@@ -87,9 +87,12 @@ def run(scenarios: list[Scenario], seeds: int, duration: float, jobs: int,
 
     n = len(scenarios)
     with tqdm(total=n, desc=desc, unit="scenario", file=sys.stderr) as bar:
-        if jobs <= 1:
-            return [bar.update() or measure_one(s, seeds, duration) for s in scenarios]
         results = []
+        if jobs <= 1:
+            for s in scenarios:  # (bar.update() returns True when it redraws: not an expression to chain)
+                results.append(measure_one(s, seeds, duration))
+                bar.update()
+            return results
         with ProcessPoolExecutor(jobs) as pool:
             for r in pool.map(measure_one, scenarios, [seeds] * n, [duration] * n):
                 results.append(r)

@@ -55,6 +55,9 @@ from mr_env.plants.linear_block import discrete_tf, zoh_discretize
 #: default block length and re-solve interval (samples) and horizon (s)
 DEFAULT_BLOCK = 10
 DEFAULT_HORIZON = 0.02
+#: mpc-causal's default horizon (s): its reference and motion are extrapolated, and beyond about 10 ms the
+#: extrapolation's error costs more than the plan gains (``benchmarks/mpc_horizon.py``)
+CAUSAL_HORIZON = 0.01
 #: default Tikhonov weight on the change of the plan, relative to the mean curvature of the tracking term
 DEFAULT_REGULARIZATION = 1e-4
 #: default weight of the move penalty Σ (q_b - q_{b-1})² (the same relative scale): smooth current plans
@@ -398,13 +401,14 @@ class CausalMpcPolicy(MpcPolicy):
 
     @classmethod
     def from_env(cls, env: Any, forward: GatedModel | str | Path = "forward", omega_o: float | None = None,
-                 block: int = DEFAULT_BLOCK, horizon: float = DEFAULT_HORIZON,
+                 block: int = DEFAULT_BLOCK, horizon: float = CAUSAL_HORIZON,
                  regularization: float = DEFAULT_REGULARIZATION, iterations: int = 1,
                  smoothing: float = DEFAULT_SMOOTHING, project: bool = False) -> CausalMpcPolicy:  # fmt: skip
         """Build from an env without ``preview`` (current-driven); the arguments are :meth:`MpcPolicy.from_env`'s
-        (``horizon`` in s, rounded down to whole blocks). ``project`` is off by default here: clipping the
-        extrapolated reference to a band predicted on the extrapolated motion costs more than it gains at the
-        higher velocities and on the road (``benchmarks/mpc_projection.py``)."""
+        (``horizon`` in s, rounded down to whole blocks; 10 ms by default, half ``mpc``'s: the extrapolation
+        drifts from the reference and the motion over a longer one, ``benchmarks/mpc_horizon.py``). ``project`` is
+        off by default here: clipping the extrapolated reference to a band predicted on the extrapolated motion
+        costs more than it gains at the higher velocities and on the road (``benchmarks/mpc_projection.py``)."""
         interface = env_interface(env)
         ts = interface.ts
         if interface.action_unit != "A":
@@ -461,5 +465,5 @@ register_policy(
     CausalMpcPolicy,
     family="controllers",
     default=False,
-    description="mpc without preview: its 20 ms horizon predicted from the present reference, motion and their rates",
+    description="mpc without preview: its 10 ms horizon predicted from the present reference, motion and their rates",
 )

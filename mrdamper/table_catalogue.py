@@ -304,6 +304,18 @@ def _mpc_projection(data: dict[str, Any]) -> Rows:
     return header, rows
 
 
+@register_table("mpc-horizon", "docs/results/mpc_horizon.json", align="lrrrrrrrrr")
+def _mpc_horizon(data: dict[str, Any]) -> Rows:
+    """``mpc-causal``'s horizon (and ``mpc``'s two) beside the cascade on the selection episodes: RMSE (N); the
+    geometric mean over the Hammerstein sine scenarios ÷ the shipped horizon's last; (default) marks it."""
+    labels = list(data["rows"][0]["mean_rmse"])
+    header = ["scenario", *(f"{k}{' (default)' if k == data['shipped'] else ''}" for k in labels)]
+    rows = [[r["scenario"], *(_f(r["mean_rmse"][k]) for k in labels)] for r in data["rows"]]
+    geo = data["geomean_hammerstein_sine"]
+    rows.append([f"Hammerstein sine: geometric mean ÷ {data['shipped']}", *(f"{geo[k]:.3f}" for k in labels)])
+    return header, rows
+
+
 @register_table("limits-compute", "docs/results/limits.json")
 def _limits_compute(data: dict[str, Any]) -> Rows:
     """Compute per 10 kHz sample and env (µs, mean over the scenarios, one run) and its ratio to the cascade's."""

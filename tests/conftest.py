@@ -4,6 +4,7 @@ benchmark scripts load as modules (:func:`load_benchmark`)."""
 from __future__ import annotations
 
 import importlib.util
+import sys
 import tempfile
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -19,6 +20,8 @@ def load_benchmark() -> Callable[[str], ModuleType]:
     """``load_benchmark(name)``: ``benchmarks/<name>.py`` as a module (the scripts are not a package)."""
 
     def load(name: str) -> ModuleType:
+        if str(BENCHMARKS) not in sys.path:  # a script imports its siblings (``from limits import ...``), as when run
+            sys.path.insert(0, str(BENCHMARKS))
         spec = importlib.util.spec_from_file_location(f"benchmark_{name}", BENCHMARKS / f"{name}.py")
         module = importlib.util.module_from_spec(spec)
         spec.loader.exec_module(module)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -9,7 +11,7 @@ from scipy.optimize import lsq_linear
 
 import mr_env  # noqa: F401
 from controllers.eso_smc import EsoSmcPolicy
-from controllers.mpc import MpcPolicy, box_least_squares
+from controllers.mpc import CAUSAL_HORIZON, CausalMpcPolicy, MpcPolicy, box_least_squares
 from controllers.oracle import OraclePolicy
 from controllers.registry import make_policy, policy_entry
 from mr_env.env_config import OBS
@@ -153,7 +155,9 @@ def test_causal_mpc_reads_no_preview_and_beats_the_cascade_on_the_paper_sine():
     cascade = episode_metrics(run_policy(venv, make_policy("cascade", venv)), 0.1, 1.0)[0]["rmse"]
     with_preview = gym.make_vec(V1, num_envs=1, duration=0.5, preview=200)
     mpc = episode_metrics(run_policy(with_preview, make_policy("mpc", with_preview)), 0.1, 1.0)[0]["rmse"]
-    assert mpc < causal < cascade  # the price of causality is below the cascade's gap
+    longer = episode_metrics(run_policy(venv, CausalMpcPolicy.from_env(venv, horizon=0.02)), 0.1, 1.0)[0]["rmse"]
+    # both MPCs beat the cascade; the extrapolation over 20 ms costs more than the longer plan gains
+    assert max(mpc, causal) < cascade and causal < longer
     # an env's preview is not read: the same actions with and without one
     again = run_policy(with_preview, make_policy("mpc-causal", with_preview))
     np.testing.assert_array_equal(again.force, run_policy(venv, make_policy("mpc-causal", venv)).force)
@@ -172,3 +176,23 @@ def test_causal_mpc_is_causal_and_checks_its_plant():
     assert not np.array_equal(runs[0], runs[1])
     with pytest.raises(ValueError, match="current-driven"):
         make_policy("mpc-causal", gym.make(V1, plant="linear"))
+
+
+def test_mpc_causal_plans_10_ms_ahead_by_default():
+    """The registered mpc-causal's horizon is CAUSAL_HORIZON (10 ms: benchmarks/mpc_horizon.py), mpc's 20 ms."""
+    venv = gym.make_vec(mr_env.ENV_ID, num_envs=1, duration=0.05)
+    causal = CausalMpcPolicy.from_env(venv)
+    assert CAUSAL_HORIZON == 0.01 and causal.horizon == 100  # samples at the default 0.1 ms
+    assert CausalMpcPolicy.from_env(venv, horizon=0.02).horizon == 200
+    venv.close()
+
+
+def test_mpc_horizon_benchmark_smoke(load_benchmark, tmp_path):
+    bench = load_benchmark("mpc_horizon")
+    out = tmp_path / "h.json"
+    assert bench.main(["--limit", "1", "--seeds", "1", "--duration", "0.15", "--jobs", "1", "--json", str(out)]) == 0
+    data = json.loads(out.read_text())
+    (row,) = data["rows"]
+    assert row["scenario"] == "hammerstein/sine/sine-0.052/paper/none"
+    assert set(row["rmse"]) == {"cascade", *map(bench.label, bench.HORIZONS), "mpc 10 ms", "mpc 20 ms"}
+    assert data["shipped"] == "mpc-causal 10 ms" and data["geomean_hammerstein_sine"][data["shipped"]] == 1.0
