@@ -349,8 +349,9 @@ def make_training_env(
     ``seed + i``, with the residual base ``residual``, ``action_repeat``, the observation ``history``
     (``history_stride``, ``history_encoding``, ``history_rate``: :class:`AgentVecEnv`), an ``expert`` policy
     by name (:data:`agents.pretrain.EXPERTS`: ``"cascade"``, ``"pid"``, ``"mpc"``, which needs the env's dense
-    preview) labelling every decision, the training ``reward`` transform and the agent's preview offsets
-    ``preview_input`` (:class:`AgentVecEnv`'s ``preview``; the env must preview them: ``env_kwargs["preview"]``).
+    preview, ``"mpc-causal"``) labelling every decision, the training ``reward`` transform and the agent's preview
+    offsets ``preview_input`` (:class:`AgentVecEnv`'s ``preview``; the env must preview them:
+    ``env_kwargs["preview"]``).
 
     ``mix``: configurations (each overriding ``training_env_kwargs(**env_kwargs)``) that share the rows as
     evenly as possible, in order (:class:`ConcatVecEnv`); the base and the expert must fit each of them."""

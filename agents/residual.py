@@ -26,9 +26,10 @@ from controllers.registry import make_policy
 from mr_env.observation import HistoryBuffer
 
 RESIDUAL_BASES = ("none", "cascade", "cascade-adaptive", "pid")
-#: the teachers a pure agent can be cloned from (``mrdamper train --pretrain``): the residual bases but "none", and
-#: ``mpc`` (it reads the env's preview of every sample ahead: a teacher in training, never an input at run time)
-EXPERTS = ("cascade", "pid", "mpc")
+#: the teachers a pure agent can be cloned from (``mrdamper train --pretrain``): the residual bases but "none",
+#: ``mpc`` (it reads the env's preview of every sample ahead: a teacher in training, never an input at run time) and
+#: ``mpc-causal`` (the same MPC without preview, its horizon extrapolated from the present samples)
+EXPERTS = ("cascade", "pid", "mpc", "mpc-causal")
 #: the bound of the residual correction, in normalised action units
 DEFAULT_RESIDUAL_SCALE = 0.3
 

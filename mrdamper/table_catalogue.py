@@ -113,11 +113,13 @@ register_table("gradient-duration-seeds", "docs/results/gradient_duration_seeds.
 register_table("default-recipe-seeds", "docs/results/default_recipe_seeds.json")(_seeds_table)
 register_table("default-recipe3-seeds", "docs/results/default_recipe3_seeds.json")(_seeds_table)
 register_table("rollout-band-seeds", "docs/results/rollout_band_seeds.json")(_seeds_table)
+register_table("teacher-mpc-causal-seeds", "docs/results/teacher_mpc_causal_seeds.json")(_seeds_table)
 
 
 @register_table("default-recipe-paired", "docs/results/default_recipe_seeds.json")
 @register_table("default-recipe3-paired", "docs/results/default_recipe3_seeds.json")
 @register_table("rollout-band-paired", "docs/results/rollout_band_seeds.json")
+@register_table("teacher-mpc-causal-paired", "docs/results/teacher_mpc_causal_seeds.json")
 @register_table("gradient-duration-paired", "docs/results/gradient_duration_seeds.json")
 @register_table("gradient-duration-screen", "docs/results/gradient_duration_screen.json")
 @register_table("gradient-duration-screen-b", "docs/results/gradient_duration_screen_b.json")

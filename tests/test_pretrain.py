@@ -16,7 +16,7 @@ from agents.finetune import make_callback
 from agents.folders import algorithm
 from agents.policy import AgentPolicy
 from agents.pretrain import Normalizer, PretrainSettings, collect, fit
-from agents.residual import make_base
+from agents.residual import make_expert
 from agents.reward import RewardTransform
 from mrdamper.cli import main
 
@@ -54,18 +54,19 @@ def test_training_reward_is_transformed_and_the_evaluation_is_not():
     np.testing.assert_allclose(r1, -np.log1p(-r0 * (3000.0 / 5.0) ** 2), rtol=1e-4)
 
 
-def test_expert_labels_are_the_cascade_in_closed_loop():
-    """Driven by its own labels (no noise), the demonstration env is the cascade's closed loop."""
-    env = make_training_env(1, 5, history=2, expert="cascade", **KW)
-    settings = PretrainSettings(noise_std=0.0)
+@pytest.mark.parametrize("expert", ["cascade", "mpc-causal"])
+def test_expert_labels_are_the_experts_closed_loop(expert):
+    """Driven by its own labels (no noise), the demonstration env is the expert's closed loop."""
+    env = make_training_env(1, 5, history=2, expert=expert, **KW)
+    settings = PretrainSettings(noise_std=0.0, expert=expert)
     demos = collect(env, None, 40, 1.0, settings, np.random.default_rng(0))
     x, y = demos.obs, demos.labels
     single = gym.make(ENV_ID, **training_env_kwargs(**KW))
-    cascade = make_base("cascade", single)
+    teacher = make_expert(expert, single)
     obs, _ = single.reset(seed=5)
     state, start = None, True
     for k in range(40):
-        a, state = cascade.predict(obs, state, np.array([start]))
+        a, state = teacher.predict(obs, state, np.array([start]))
         start = False
         assert y[k, 0] == pytest.approx(float(a[0]), abs=1e-6)
         np.testing.assert_allclose(x[k, 8:], obs, atol=1e-6)
